@@ -100,7 +100,7 @@ def test_reward_terms_against_hand_computed_values():
     # eq. 15 as printed (linear) is one config value away; the baseline is w = 0
     lin = EnvConfig(crutch_force_exponent=1)
     assert R.reward_terms(_q(), zero, lin)["crutch_reaction_force"][0] == pytest.approx(-4e4 * 0.004)
-    assert R.reward_terms(_q(), zero, EnvConfig(w_crutch_reaction_force=0))["crutch_reaction_force"][0] == 0
+    assert R.reward_terms(_q(), zero, EnvConfig.from_preset("paper", w_crutch_reaction_force=0))["crutch_reaction_force"][0] == 0
 
 
 def test_quantities_from_a_constructed_state(env):

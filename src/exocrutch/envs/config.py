@@ -10,6 +10,22 @@ class EnvConfigError(ValueError):
     """A bad environment configuration value, named in one line with what is allowed."""
 
 
+#: Eq. 18's terms, in the paper's order. ``info["reward_<term>"]`` carries each one, weighted.
+TERMS = ("walk", "walk_straight", "dont_fall", "action", "orientation", "flat_contact", "crutch_reaction_force",
+         "hip_angle", "ensure_crutch_contact")
+
+#: The paper's weights (§II-E): eq. 6 w_walk = 1, eq. 7 1, eq. 8 the alive bonus 5, the action cost 0.1, eq. 9
+#: 8, eq. 10 10, eq. 15 4·10⁴ (Table IV agent 1; 0 = the baseline), eq. 16 and eq. 17 the penalties 2.
+PAPER_SCALES = {"walk": 1.0, "walk_straight": 1.0, "dont_fall": 5.0, "action": 0.1, "orientation": 8.0,
+                "flat_contact": 10.0, "crutch_reaction_force": 4.0e4, "hip_angle": 2.0,
+                "ensure_crutch_contact": 2.0}
+
+
+def _check_nonnegative(name: str, v) -> None:
+    if not isinstance(v, (int, float)) or isinstance(v, bool) or v < 0:
+        raise EnvConfigError(f"{name}={v!r} is not allowed: it must be a number >= 0")
+
+
 @dataclass(frozen=True)
 class EnvConfig:
     """All of ``ExoCrutch-v0``'s knobs. Names follow the paper (eqs. 6–18); see docs/paper.md for each choice."""
@@ -33,43 +49,35 @@ class EnvConfig:
     # --- eq. 6 r_walk
     desired_velocity: float = 0.25  # m/s
     c_walk: float = 5.0e5
-    w_walk: float = 1.0
-    # --- eq. 7 r_walk_straight
-    w_walk_straight: float = 1.0
     # --- eq. 8 r_dont_fall
     healthy_z_range: tuple[float, float] = (0.65, 3.0)  # root (pelvis) height band [m]
-    dont_fall_reward: float = 5.0
     terminate_when_unhealthy: bool = True  # the episode ends when the root leaves the band
     #: optional trunk-pitch band [rad] that also counts as fallen (None: only the height band, as the paper)
     healthy_pitch_range: tuple[float, float] | None = None
-    # --- r_action (equation missing in the paper)
-    w_action: float = 0.1
     # --- eq. 9 r_orientation
-    w_orientation: float = 8.0
     orientation_target: float = 0.35  # rad of forward trunk lean
-    # --- eq. 10–12 r_flat_contact
-    w_flat_contact: float = 10.0
     # --- eq. 15 r_crutch_reaction_force
-    w_crutch_reaction_force: float = 4.0e4  # Table IV: 4e4, 3e4, 2e4, 1e4; 0 = the baseline
     crutch_force_exponent: int = 2  # §III squares the displacements; eq. 15 as printed is linear (1)
-    # --- eq. 16 r_hip_angle
-    hip_angle_penalty: float = 2.0
     # --- eq. 17 r_ensure_crutch_contact
     crutch_contact_threshold: float = 0.003  # m
-    crutch_contact_penalty: float = 2.0
+    #: the weight of each reward term (eq. 18: reward = Σ scales[k]·r_k); the paper's values by default. Any
+    #: ``w_<term>=`` keyword of ``from_preset`` / ``gym.make`` sets ``scales[<term>]``.
+    scales: dict = field(default_factory=lambda: dict(PAPER_SCALES))
     preset: str = field(default="paper", compare=False)
 
     NONNEGATIVE = ("frame_skip", "arm_pd_stiffness", "arm_pd_damping", "pd_leg_stiffness", "pd_leg_damping",
-                   "pd_arm_stiffness", "pd_arm_damping", "pd_action_scale", "reset_noise_scale", "c_walk", "w_walk",
-                   "w_walk_straight", "dont_fall_reward", "w_action", "w_orientation", "w_flat_contact",
-                   "w_crutch_reaction_force", "hip_angle_penalty", "crutch_contact_threshold",
-                   "crutch_contact_penalty")
+                   "pd_arm_stiffness", "pd_arm_damping", "pd_action_scale", "reset_noise_scale", "c_walk",
+                   "crutch_contact_threshold")
 
     def __post_init__(self):
         for name in self.NONNEGATIVE:
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or isinstance(v, bool) or v < 0:
-                raise EnvConfigError(f"{name}={v!r} is not allowed: it must be a number >= 0")
+            _check_nonnegative(name, getattr(self, name))
+        unknown = sorted(set(self.scales) - set(TERMS))
+        if unknown:
+            raise EnvConfigError(f"unknown reward term(s) {', '.join(unknown)} in scales; allowed: {', '.join(TERMS)}")
+        for k, v in self.scales.items():
+            _check_nonnegative(f"w_{k}", v)
+        object.__setattr__(self, "scales", {k: float(self.scales.get(k, PAPER_SCALES[k])) for k in TERMS})
         if self.frame_skip < 1 or int(self.frame_skip) != self.frame_skip:
             raise EnvConfigError(f"frame_skip={self.frame_skip!r} is not allowed: it must be an integer >= 1")
         lo, hi = self.healthy_z_range
@@ -90,17 +98,32 @@ class EnvConfig:
 
     @classmethod
     def from_preset(cls, preset: str = "paper", **overrides) -> "EnvConfig":
-        """The named preset with ``overrides`` on top; unknown names fail with the allowed ones."""
+        """The named preset with ``overrides`` on top; ``w_<term>=x`` sets ``scales[<term>]``; unknown names
+        fail with the allowed ones."""
         if preset not in PRESETS:
             raise EnvConfigError(f"unknown preset {preset!r}; allowed: {', '.join(PRESETS)}")
+        fields = {**PRESETS[preset]}
+        scales = {**PAPER_SCALES, **fields.pop("scales", {}), **(overrides.pop("scales", None) or {})}
+        for name in [k for k in overrides if k.startswith("w_") and k[2:] in TERMS]:
+            scales[name[2:]] = overrides.pop(name)
         known = {f.name for f in dataclasses.fields(cls)}
         bad = sorted(set(overrides) - known)
         if bad:
-            raise EnvConfigError(f"unknown environment option(s) {', '.join(bad)}; allowed: {', '.join(sorted(known))}")
-        return cls(**{**PRESETS[preset], **overrides, "preset": preset})
+            allowed = sorted(known | {f"w_{t}" for t in TERMS})
+            raise EnvConfigError(f"unknown environment option(s) {', '.join(bad)}; allowed: {', '.join(allowed)}")
+        return cls(**{**fields, **overrides, "scales": scales, "preset": preset})
+
+    def weight(self, term: str) -> float:
+        """``scales[term]``: the weight of one reward term."""
+        return self.scales[term]
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
+
+    @property
+    def w_crutch_reaction_force(self) -> float:
+        """The eq. 15 weight (Table IV's experiment variable)."""
+        return self.scales["crutch_reaction_force"]
 
 
 #: Named presets: overrides of the dataclass defaults. Each differs from ``paper`` for a stated reason.
@@ -114,5 +137,5 @@ PRESETS: dict[str, dict] = {
     # before) instead of raw torques: raw-torque PPO needs tens of millions of steps just to stand, which a
     # 2-core machine cannot give. A trunk pitched outside (-0.3, 1.2) rad counts as a fall, so diving forward
     # for r_walk ends the episode.
-    "tuned": {"c_walk": 100.0, "w_walk": 5.0, "action_mode": "pd", "healthy_pitch_range": (-0.3, 1.2)},
+    "tuned": {"c_walk": 100.0, "scales": {"walk": 5.0}, "action_mode": "pd", "healthy_pitch_range": (-0.3, 1.2)},
 }

@@ -391,7 +391,7 @@ def evaluate_run(run_dir: str | Path, episodes: int = 5, seeds: Iterable[int] | 
     summary = aggregate([{k: v for k, v in e.items() if k != "seed"} for e in per_ep])
     result = {"run": str(run_dir), "metric_weight": weight, "max_steps": max_steps, "seeds": seed_list,
               "deterministic": True, "env_config": _jsonable(env_cfg),
-              "trained_w_crutch_reaction_force": env_cfg.get("w_crutch_reaction_force"),
+              "trained_w_crutch_reaction_force": (env_cfg.get("scales") or {}).get("crutch_reaction_force"),
               "policy_iteration": policy.meta.get("iteration"), "metrics": summary, "episodes": per_ep}
     if write:
         (run_dir / "evaluation.json").write_text(json.dumps(_jsonable(result), indent=2))
