@@ -194,3 +194,59 @@ def test_cli_bad_urdf_is_one_line(tmp_path):
                        capture_output=True, text=True)
     assert r.returncode == 2
     assert r.stderr.strip().count("\n") == 0 and "x.urdf" in r.stderr and "not found" in r.stderr
+
+
+# ----------------------------------------------------------------------------------- contact that holds
+def _loaded_block(cfg: M.ModelConfig, kind: str, mass: float):
+    """A block free to move forward and up, standing on the model's own contact spheres (four foot spheres or
+    one crutch tip), with the model's own contact options."""
+    sc = cfg.springs
+    spec = mujoco.MjSpec()
+    M.set_options(spec, cfg)
+    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], contype=0,
+                            conaffinity=M.FLOOR_GROUP, condim=3)
+    block = spec.worldbody.add_body(name="block", pos=[0, 0, 0.06])
+    for axis in ([1, 0, 0], [0, 0, 1]):
+        block.add_joint(type=mujoco.mjtJoint.mjJNT_SLIDE, axis=axis)
+    block.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.1, 0.05, 0.01], mass=mass, contype=0, conaffinity=0)
+    if kind == "foot":
+        corners = [(-0.08, -0.03), (-0.08, 0.03), (0.08, -0.03), (0.08, 0.03)]
+        for i, (x, y) in enumerate(corners):
+            M._add_spring(block, f"s{i}", [x, y, -0.022], [1, 0, 0, 0], sc.foot_stiffness, sc.foot_damping,
+                          sc.foot_radius, sc)
+    else:
+        M._add_spring(block, "tip", [0, 0, -0.025], [1, 0, 0, 0], sc.crutch_stiffness, sc.crutch_damping,
+                      sc.crutch_radius, sc)
+    return spec.compile()
+
+
+def _slide_under_push(cfg: M.ModelConfig, kind: str, mass: float, push_over_mu_n: float) -> float:
+    """mm the loaded block moves in 3 s under a steady tangential push of ``push_over_mu_n``·μ·N."""
+    model = _loaded_block(cfg, kind, mass)
+    data = mujoco.MjData(model)
+    mujoco.mj_step(model, data, 500)  # settle on the springs
+    x0 = data.qpos[0]
+    normal = M.total_mass(model) * 9.81
+    data.xfrc_applied[model.body("block").id, 0] = push_over_mu_n * cfg.springs.friction * normal
+    mujoco.mj_step(model, data, int(3.0 / model.opt.timestep))
+    return 1000 * abs(data.qpos[0] - x0)
+
+
+@pytest.mark.parametrize("kind,mass", [("foot", 40.0), ("crutch", 8.0)])
+def test_loaded_contact_holds_under_tangential_force(kind, mass):
+    cfg = M.ModelConfig()
+    for push in (0.3, 0.8):
+        assert _slide_under_push(cfg, kind, mass, push) < 2.0, (kind, push)
+
+
+def test_old_pyramidal_contact_lets_a_loaded_foot_slide():
+    # the setting the gait analysis caught skating: the same foot, pushed at 0.6 μN, slides
+    old = M.ModelConfig(cone="pyramidal", impratio=1.0, noslip_iterations=3)
+    assert _slide_under_push(old, "foot", 40.0, 0.6) > 50.0
+
+
+def test_bad_contact_options_fail_clearly():
+    with pytest.raises(M.ModelError, match="cone='soft'"):
+        M.ModelConfig(cone="soft")
+    with pytest.raises(M.ModelError, match="impratio=0.5"):
+        M.ModelConfig(impratio=0.5)

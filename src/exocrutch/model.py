@@ -154,9 +154,17 @@ class ModelConfig:
     arm_shoulder_torque: float = 40.0  # N·m, human shoulder flexion strength is 40–60 N·m
     arm_elbow_torque: float = 30.0  # N·m
     joint_damping: float | None = None  # None keeps the URDF's (0.1 N·m·s/rad)
-    #: MuJoCo's soft contacts creep under a steady sideways load (a leaning crutch); a few no-slip iterations
-    #: stop the creep (measured: 3.4 cm of crutch-tip creep in 4 s of quiet standing without, none with)
-    noslip_iterations: int = 3
+    #: Friction that holds a loaded foot. MuJoCo's friction is a soft velocity constraint: under a steady
+    #: sideways force a contact creeps at a speed ∝ force / impratio, and pyramidal cones slide well inside the
+    #: Coulomb cone (measured, a 40 kg block on four foot spheres pushed at 0.6 μN for 3 s: pyramidal + 3
+    #: no-slip iterations 136 mm; elliptic, impratio 100: 0.5 mm). MuJoCo's modelling guide for no-slip
+    #: contacts: elliptic cones, large impratio, Newton solver. The old setting (pyramidal, impratio 1, 3 no-slip
+    #: iterations) is ``cone="pyramidal", impratio=1, noslip_iterations=3``.
+    cone: str = "elliptic"
+    impratio: float = 100.0
+    #: post-solver no-slip iterations; not needed with elliptic cones at impratio 100 (crutch-tip creep in 4 s
+    #: of quiet standing 0.07 mm without), and 0 keeps the physics ~40 % faster
+    noslip_iterations: int = 0
     exo: ExoConfig = field(default_factory=ExoConfig)
     crutch: CrutchConfig = field(default_factory=CrutchConfig)
     springs: SpringConfig = field(default_factory=SpringConfig)
@@ -166,6 +174,10 @@ class ModelConfig:
         allowed = ("euler", "implicit", "implicitfast", "rk4")
         if self.integrator not in allowed:
             raise ModelError(f"integrator={self.integrator!r} is not one of {allowed}")
+        if self.cone not in ("elliptic", "pyramidal"):
+            raise ModelError(f"cone={self.cone!r} is not one of ('elliptic', 'pyramidal')")
+        if not self.impratio >= 1:
+            raise ModelError(f"impratio={self.impratio} must be >= 1")
         if not self.timestep > 0:
             raise ModelError(f"timestep={self.timestep} must be > 0")
         for name, cfg in (("exo", self.exo), ("crutch", self.crutch), ("springs", self.springs)):
@@ -312,10 +324,17 @@ def _add_foot_springs(spec: mujoco.MjSpec, sc: SpringConfig, feet_geometry) -> N
                         sc.foot_damping, r, sc)
 
 
-def _add_world(spec: mujoco.MjSpec, cfg: ModelConfig) -> None:
+def set_options(spec: mujoco.MjSpec, cfg: ModelConfig) -> None:
+    """Timestep, integrator and the contact solver's settings of ``cfg`` on ``spec``."""
     spec.option.timestep = cfg.timestep
     spec.option.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{cfg.integrator.upper()}")
     spec.option.noslip_iterations = cfg.noslip_iterations
+    spec.option.cone = getattr(mujoco.mjtCone, f"mjCONE_{cfg.cone.upper()}")
+    spec.option.impratio = cfg.impratio
+
+
+def _add_world(spec: mujoco.MjSpec, cfg: ModelConfig) -> None:
+    set_options(spec, cfg)
     spec.compiler.fusestatic = True
     spec.compiler.discardvisual = False
     tex = spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
