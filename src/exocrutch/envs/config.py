@@ -11,14 +11,17 @@ class EnvConfigError(ValueError):
 
 
 #: Eq. 18's terms, in the paper's order. ``info["reward_<term>"]`` carries each one, weighted.
-TERMS = ("walk", "walk_straight", "dont_fall", "action", "orientation", "flat_contact", "crutch_reaction_force",
-         "hip_angle", "ensure_crutch_contact")
+PAPER_TERMS = ("walk", "walk_straight", "dont_fall", "action", "orientation", "flat_contact",
+               "crutch_reaction_force", "hip_angle", "ensure_crutch_contact")
+#: Terms beyond the paper, for the reference gait (``reference="four_point"``); weight 0 unless a preset sets it
+GAIT_TERMS = ("imitation", "support")
+TERMS = PAPER_TERMS + GAIT_TERMS
 
 #: The paper's weights (§II-E): eq. 6 w_walk = 1, eq. 7 1, eq. 8 the alive bonus 5, the action cost 0.1, eq. 9
 #: 8, eq. 10 10, eq. 15 4·10⁴ (Table IV agent 1; 0 = the baseline), eq. 16 and eq. 17 the penalties 2.
 PAPER_SCALES = {"walk": 1.0, "walk_straight": 1.0, "dont_fall": 5.0, "action": 0.1, "orientation": 8.0,
                 "flat_contact": 10.0, "crutch_reaction_force": 4.0e4, "hip_angle": 2.0,
-                "ensure_crutch_contact": 2.0}
+                "ensure_crutch_contact": 2.0, "imitation": 0.0, "support": 0.0}
 
 
 def _check_nonnegative(name: str, v) -> None:
@@ -60,6 +63,21 @@ class EnvConfig:
     crutch_force_exponent: int = 2  # §III squares the displacements; eq. 15 as printed is linear (1)
     # --- eq. 17 r_ensure_crutch_contact
     crutch_contact_threshold: float = 0.003  # m
+    # --- the reference gait (beyond the paper; docs/paper.md "A real crutch gait")
+    #: None: the paper's task. "four_point": PD targets are a reference four-point crutch gait plus the
+    #: policy's residual (``pd_action_scale`` rad per unit action), the observation gains the gait clock
+    reference: str | None = None
+    step_length: float = 0.24  # m; the gait period follows: 2·step_length / desired_velocity
+    foot_lift: float = 0.05  # m, lift of the swinging foot's ankle at mid-swing (its toes hang lower: the sole clears ≈3 cm)
+    crutch_lift: float = 0.05  # m, crutch-tip lift at mid-swing
+    pelvis_drop: float = 0.05  # m below the standing pose: the legs reach the steps with bent knees
+    crutch_shift: float = -0.03  # m; the crutch tips' mean place relative to the standing fit (arm reach)
+    #: m; the feet's mean place relative to the standing pose: behind it, the CoM is inside the triangle of the
+    #: stance foot and the crutch tips when the other foot lifts
+    foot_shift: float = -0.06
+    reference_state_init: bool = True  # reset at a random phase of the reference (DeepMimic's RSI)
+    imitation_sigma: float = 0.2  # rad; r_imitation = exp(−mean (q − q_ref)² / σ²)
+    support_load_bw: float = 0.03  # a support carrying more than this share of body weight is loaded
     #: the weight of each reward term (eq. 18: reward = Σ scales[k]·r_k); the paper's values by default. Any
     #: ``w_<term>=`` keyword of ``from_preset`` / ``gym.make`` sets ``scales[<term>]``.
     scales: dict = field(default_factory=lambda: dict(PAPER_SCALES))
@@ -67,7 +85,8 @@ class EnvConfig:
 
     NONNEGATIVE = ("frame_skip", "arm_pd_stiffness", "arm_pd_damping", "pd_leg_stiffness", "pd_leg_damping",
                    "pd_arm_stiffness", "pd_arm_damping", "pd_action_scale", "reset_noise_scale", "c_walk",
-                   "crutch_contact_threshold")
+                   "crutch_contact_threshold", "step_length", "foot_lift", "crutch_lift", "pelvis_drop",
+                   "imitation_sigma", "support_load_bw")
 
     def __post_init__(self):
         for name in self.NONNEGATIVE:
@@ -92,6 +111,14 @@ class EnvConfig:
             if not plo < phi:
                 raise EnvConfigError(f"healthy_pitch_range={self.healthy_pitch_range!r} is inverted: need min < max")
             object.__setattr__(self, "healthy_pitch_range", (float(plo), float(phi)))
+        if self.reference not in (None, "four_point"):
+            raise EnvConfigError(f"reference={self.reference!r} is not one of None, 'four_point'")
+        if self.reference is not None and (self.action_mode != "pd" or self.arm_control != "policy"):
+            raise EnvConfigError("reference='four_point' needs action_mode='pd' and arm_control='policy' "
+                                 f"(got {self.action_mode!r}, {self.arm_control!r})")
+        if self.reference is not None and not (self.step_length > 0 and self.imitation_sigma > 0):
+            raise EnvConfigError(f"step_length={self.step_length} and imitation_sigma={self.imitation_sigma} "
+                                 "must be > 0")
         if self.crutch_force_exponent not in (1, 2):
             raise EnvConfigError(f"crutch_force_exponent={self.crutch_force_exponent!r} is not 1 or 2")
         object.__setattr__(self, "healthy_z_range", (float(lo), float(hi)))
@@ -138,4 +165,11 @@ PRESETS: dict[str, dict] = {
     # 2-core machine cannot give. A trunk pitched outside (-0.3, 1.2) rad counts as a fall, so diving forward
     # for r_walk ends the episode.
     "tuned": {"c_walk": 100.0, "scales": {"walk": 5.0}, "action_mode": "pd", "healthy_pitch_range": (-0.3, 1.2)},
+    # A real crutch gait: ``tuned`` plus residual PD targets about a reference four-point gait, the gait clock
+    # in the observation, reset at random phases, and two terms: imitation of the reference joint angles and
+    # a support schedule (each foot and crutch loaded when the reference has it on the ground, unloaded in its
+    # swing). Weights and reasons in docs/paper.md.
+    "gait": {"c_walk": 100.0, "action_mode": "pd", "healthy_pitch_range": (-0.3, 1.2), "reference": "four_point",
+             "pd_action_scale": 0.3, "pd_leg_stiffness": 1000.0, "pd_leg_damping": 50.0, "pd_arm_stiffness": 300.0,
+             "pd_arm_damping": 10.0, "scales": {"walk": 5.0, "imitation": 5.0, "support": 3.0}},
 }

@@ -17,6 +17,7 @@ from mujoco import rollout as mj_rollout
 from exocrutch import model as M
 from exocrutch.envs import rewards as R
 from exocrutch.envs.config import EnvConfig
+from exocrutch.envs.reference import build_reference, in_stance
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
@@ -26,6 +27,24 @@ def _compiled(urdf: str | None, xml_file: str | None) -> mujoco.MjModel:
     if xml_file is not None:
         return mujoco.MjModel.from_xml_path(xml_file)
     return M.build_model(M.ModelConfig() if urdf is None else M.ModelConfig(urdf=urdf))
+
+
+#: the EnvConfig fields the reference gait depends on (besides the model)
+REFERENCE_FIELDS = ("reference", "step_length", "desired_velocity", "foot_lift", "crutch_lift", "pelvis_drop",
+                    "crutch_shift", "foot_shift")
+
+
+@functools.lru_cache(maxsize=8)
+def _reference(urdf: str | None, xml_file: str | None, plan: tuple):
+    cfg = EnvConfig(urdf=urdf, xml_file=xml_file, action_mode="pd", **dict(zip(REFERENCE_FIELDS, plan)))
+    return build_reference(_compiled(urdf, xml_file), cfg)
+
+
+def reference_gait(cfg: EnvConfig):
+    """The reference gait of ``cfg`` (solved once per model and plan, then cached), or None."""
+    if cfg.reference is None:
+        return None
+    return _reference(cfg.urdf, cfg.xml_file, tuple(getattr(cfg, f) for f in REFERENCE_FIELDS))
 
 
 def load_model(cfg: EnvConfig) -> mujoco.MjModel:
@@ -60,9 +79,11 @@ SEGMENTS = ("Pelvis", "thigh_r", "shank_r", "foot_r", "thigh_l", "shank_l", "foo
             "upper_arm_l", "forearm_l")
 
 
-def observation_layout(n_act: int) -> list[tuple[str, int, str]]:
-    """(name, size, units) of each observation slice, in order (§II-C, plus root height and linear velocity)."""
+def observation_layout(n_act: int, gait_clock: bool = False) -> list[tuple[str, int, str]]:
+    """(name, size, units) of each observation slice, in order (§II-C, plus root height and linear velocity,
+    and the gait clock with a reference gait)."""
     n_seg = len(SEGMENTS)
+    clock = [("gait_clock", 2, "sin, cos of 2π·phase of the reference gait")] if gait_clock else []
     return [
         ("root_quaternion", 4, "unit quaternion (w, x, y, z), world frame"),
         ("root_height", 1, "m"),
@@ -75,7 +96,7 @@ def observation_layout(n_act: int) -> list[tuple[str, int, str]]:
         ("com_inertia", 10 * n_seg, "MuJoCo cinert of " + ", ".join(SEGMENTS) + " (kg·m², kg·m, kg)"),
         ("com_velocity", 6 * n_seg, "MuJoCo cvel of the same bodies (rad/s, m/s)"),
         ("actuator_forces", n_act, "N·m, the motor torques applied in the last step"),
-    ]
+    ] + clock
 
 
 class Sim:
@@ -119,7 +140,11 @@ class Sim:
         self.com = np.zeros((self.n, 3))
         self.com_before = np.zeros((self.n, 3))
         self._seg = np.array([m.body(b).id for b in SEGMENTS])
-        self.obs_dim = sum(size for _, size, _ in observation_layout(self.n_act))
+        self.ref = reference_gait(cfg)
+        self.phase = np.zeros(self.n)  # of the reference gait, in cycles
+        if self.ref is not None:  # reference columns of the actuated joints, in actuator order
+            self._ref_cols = np.array([list(M.JOINTS).index(m.actuator(int(a)).name) for a in self.actuated])
+        self.obs_dim = sum(size for _, size, _ in observation_layout(self.n_act, self.ref is not None))
         self.body_weight = M.total_mass(m) * float(np.linalg.norm(m.opt.gravity))
         # state layout: [time, qpos, qvel, act, ...]
         self.q0, self.v0 = 1, 1 + m.nq
@@ -139,22 +164,45 @@ class Sim:
 
     # ------------------------------------------------------------------ reset / step
     def reset_state(self, i: int, rng: np.random.Generator) -> None:
-        """Standing keyframe with uniform noise on the joint angles and velocities, drawn from ``rng``."""
+        """Standing keyframe (or the reference gait's state) with uniform noise on the joint angles and
+        velocities, drawn from ``rng``."""
         s = self._key_state.copy()
         c = self.cfg.reset_noise_scale
-        s[self.q0 + self.idx.joint_qpos] += rng.uniform(-c, c, len(self.idx.joint_qpos))
-        s[self.v0 + self.idx.joint_qvel] += rng.uniform(-c, c, len(self.idx.joint_qvel))
+        if self.ref is not None:
+            self._reference_state(i, s, rng)
+        else:
+            s[self.q0 + self.idx.joint_qpos] += rng.uniform(-c, c, len(self.idx.joint_qpos))
+            s[self.v0 + self.idx.joint_qvel] += rng.uniform(-c, c, len(self.idx.joint_qvel))
         self.state[i] = s
         self.torque[i] = 0.0
         self._compute_derived(np.array([i]))
         self.com_before[i] = self.com[i]  # zero CoM velocity until the first step
+
+    def _reference_state(self, i: int, s: np.ndarray, rng: np.random.Generator) -> None:
+        """Overwrite state ``s`` with the reference gait at a random phase (RSI) or phase 0, noise kept."""
+        ref, c = self.ref, self.cfg.reset_noise_scale
+        self.phase[i] = rng.uniform() if self.cfg.reference_state_init else 0.0
+        q, qd = ref.at(self.phase[i:i + 1])
+        s[self.q0 + self.idx.joint_qpos] = q[0] + rng.uniform(-c, c, q.shape[1])
+        s[self.v0 + self.idx.joint_qvel] = qd[0] + rng.uniform(-c, c, q.shape[1])
+        s[self.q0 + 2] = ref.root_height
+        s[self.q0 + 3:self.q0 + 7] = ref.root_quat
+        s[self.v0] = ref.velocity
+
+    def pd_targets(self, action: np.ndarray) -> np.ndarray:
+        """Joint-angle targets of the PD motors: the standing pose, or the reference gait one control step
+        ahead, plus ``pd_action_scale`` rad per unit of the (clipped) action."""
+        base = self._target0
+        if self.ref is not None:
+            base = self.ref.at(self.phase + self.dt / self.ref.period)[0][:, self._ref_cols]
+        return base + self.cfg.pd_action_scale * action
 
     def step(self, action: np.ndarray) -> np.ndarray:
         """Advance all copies by one control step with normalised actions (N, n_act) ∈ [−1, 1]. Returns a bool
         array flagging copies whose physics went unstable (MuJoCo reset them or produced non-finite values)."""
         a = np.clip(action, -1.0, 1.0)
         if self.pd:
-            ctrl = self._target0 + self.cfg.pd_action_scale * a
+            ctrl = self.pd_targets(a)
         else:
             ctrl = self.torque = a * self.limits
         self._ctrl[:] = 0.0
@@ -164,6 +212,8 @@ class Sim:
                               skip_checks=True, initial_warmstart=self._warm, state=self._out,
                               sensordata=self._sens)
         self.state[:] = self._out[:, -1]
+        if self.ref is not None:
+            self.phase = (self.phase + self.dt / self.ref.period) % 1.0
         # MuJoCo resets a diverging simulation to qpos0 (time 0): a clock that did not advance flags it
         unstable = ~np.isfinite(self.state).all(axis=1) | (self.state[:, 0] < t0 + 0.5 * self.dt)
         if self.pd:  # the servo torque at the end of the step (what the motors are applying now)
@@ -192,9 +242,27 @@ class Sim:
         obs = np.concatenate([
             qp[:, 3:7], qp[:, 2:3], qp[:, i.joint_qpos], qp[:, i.spring_qpos],
             qv[:, 0:3], qv[:, 3:6], qv[:, i.joint_qvel], qv[:, i.spring_qvel],
-            self._derived, self.torque,
+            self._derived, self.torque, *self._clock(),
         ], axis=1)
         return np.nan_to_num(obs, nan=0.0, posinf=1e6, neginf=-1e6).astype(np.float64)
+
+    def _clock(self) -> list[np.ndarray]:
+        if self.ref is None:
+            return []
+        angle = 2 * np.pi * self.phase[:, None]
+        return [np.sin(angle), np.cos(angle)]
+
+    def _gait_quantities(self, qp: np.ndarray, forces: np.ndarray) -> dict:
+        """Tracking of the reference gait: joint-angle error and the support schedule (zeros without one)."""
+        if self.ref is None:
+            zero = np.zeros(self.n)
+            return {"phase": zero, "imitation_error": zero, "support_match": zero}
+        q_ref = self.ref.at(self.phase)[0]
+        error = np.mean((qp[:, self.idx.joint_qpos] - q_ref) ** 2, axis=1)
+        threshold = self.cfg.support_load_bw * self.body_weight
+        loads = np.stack([forces[:, 0:4].sum(1), forces[:, 4:8].sum(1), forces[:, 8], forces[:, 9]], axis=1)
+        match = np.mean((loads > threshold) == in_stance(self.phase), axis=1)
+        return {"phase": self.phase.copy(), "imitation_error": error, "support_match": match}
 
     def quantities(self) -> dict:
         """The raw quantities the reward and ``info`` are made of, each an ``(N,)`` array."""
@@ -227,6 +295,7 @@ class Sim:
             "foot_force_l": np.maximum(forces[:, 4:8], 0.0).sum(1),
         }
         q["crutch_load_bw"] = 100.0 * (q["crutch_force_r"] + q["crutch_force_l"]) / self.body_weight
+        q.update(self._gait_quantities(qp, np.maximum(forces, 0.0)))
         return q
 
     def evaluate(self, action: np.ndarray):

@@ -87,7 +87,7 @@ class ExoCrutchEnv(gym.Env):
 
     @property
     def observation_layout(self):
-        return observation_layout(self.sim.n_act)
+        return observation_layout(self.sim.n_act, self.sim.ref is not None)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)

@@ -71,6 +71,18 @@ def r_ensure_crutch_contact(d_right, d_left, threshold: float):
     return np.where((d_right < threshold) & (d_left < threshold), -1.0, 0.0)
 
 
+def r_imitation(imitation_error, sigma: float):
+    """Beyond the paper (DeepMimic's pose reward): ``exp(−e/σ²)``, e = mean over the ten joints of
+    ``(q − q_ref)²`` [rad²] against the reference gait; 1 on the reference."""
+    return np.exp(-imitation_error / sigma**2)
+
+
+def r_support(support_match):
+    """Beyond the paper (a periodic contact reward, Siekmann et al.): the share of the four supports (feet,
+    crutch tips) that are loaded exactly when the reference gait has them on the ground."""
+    return support_match
+
+
 def unweighted_terms(q: dict, action, cfg) -> dict:
     """Each term of eq. 18 without its weight, from the quantities ``q`` (see ``core.Sim.quantities``) and the
     normalised action; ``cfg`` is an ``EnvConfig`` (targets and thresholds)."""
@@ -87,6 +99,8 @@ def unweighted_terms(q: dict, action, cfg) -> dict:
         "hip_angle": r_hip_angle(q["hip_flexion_r"], q["hip_flexion_l"]),
         "ensure_crutch_contact": r_ensure_crutch_contact(q["crutch_displacement_r"], q["crutch_displacement_l"],
                                                          cfg.crutch_contact_threshold),
+        "imitation": r_imitation(q["imitation_error"], cfg.imitation_sigma),
+        "support": r_support(q["support_match"]),
     }
 
 

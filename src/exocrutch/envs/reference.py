@@ -1,0 +1,169 @@
+"""A reference four-point crutch gait in joint space, solved by inverse kinematics on the model itself.
+
+Exoskeletons in clinics replay reference joint trajectories; the ``gait`` preset's policy shapes one (residual
+PD targets about it, an imitation term, reference-state initialisation as in DeepMimic). The reference is
+planned in Cartesian space and solved for the ten joints:
+
+* the pelvis moves forward at ``v = 2·step_length / period`` with the standing pose's trunk lean, lowered by
+  ``pelvis_drop`` so the legs reach the longer steps with the knees slightly bent;
+* the four supports swing one after another, each for a quarter of the cycle, in the four-point order
+  (right crutch, left foot, left crutch, right foot; Table of crutch gaits in docs/paper.md); a support in
+  stance stays where it landed, one in swing moves one stride (``2·step_length``) forward along a
+  minimum-jerk path, lifted by ``sin²`` to ``foot_lift`` / ``crutch_lift`` at mid-swing;
+* feet stay flat (eqs. 11–12: foot pitch 0) and the supports' mean positions relative to the pelvis are the
+  ``stand`` keyframe's, so the gait oscillates about the fitted standing pose.
+
+Damped Gauss–Newton on the joints (MuJoCo Jacobians) solves each of ``samples`` phases from the previous one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from exocrutch import model as M
+
+#: the supports in reference order, and where each one's swing starts in the cycle (four-point gait)
+SUPPORTS = ("foot_r", "foot_l", "crutch_r", "crutch_l")
+SWING_START = {"crutch_r": 0.0, "foot_l": 0.25, "crutch_l": 0.5, "foot_r": 0.75}
+SWING_SHARE = 0.25
+#: rad, the IK's initial guess for elbows and knees: on the bent side of their singular straight position
+ELBOW_START, KNEE_START = 0.9, 0.4
+
+
+@dataclass(frozen=True)
+class GaitReference:
+    """One gait cycle sampled at ``phase`` (K,): joint angles and velocities in ``M.JOINTS`` order (K, 10),
+    the pelvis height, its orientation (w, x, y, z) and forward speed."""
+
+    phase: np.ndarray
+    joints: np.ndarray
+    joint_velocities: np.ndarray
+    root_height: float
+    root_quat: np.ndarray
+    velocity: float
+    period: float
+
+    def at(self, phase) -> tuple[np.ndarray, np.ndarray]:
+        """Joint angles and velocities at ``phase`` (array (N,) in [0, 1)), linearly interpolated, periodic."""
+        k = len(self.phase)
+        u = (np.asarray(phase, np.float64) % 1.0) * k
+        i0 = np.floor(u).astype(int) % k
+        i1 = (i0 + 1) % k
+        w = (u - np.floor(u))[:, None]
+        return ((1 - w) * self.joints[i0] + w * self.joints[i1],
+                (1 - w) * self.joint_velocities[i0] + w * self.joint_velocities[i1])
+
+
+def in_stance(phase) -> np.ndarray:
+    """(N, 4) bool: which of ``SUPPORTS`` the reference has on the ground at ``phase``."""
+    p = np.asarray(phase, np.float64)[:, None] % 1.0
+    start = np.array([SWING_START[s] for s in SUPPORTS])[None, :]
+    return ((p - start) % 1.0) >= SWING_SHARE
+
+
+def _swing_path(u: float, stride: float, lift: float) -> tuple[float, float]:
+    """Forward offset from the stance mean and height of a support at ``u`` = phase since its swing began."""
+    if u < SWING_SHARE:  # swing: minimum-jerk forward, sin² lift
+        tau = u / SWING_SHARE
+        s = tau ** 3 * (10 - 15 * tau + 6 * tau ** 2)
+        world = stride * s
+        height = lift * np.sin(np.pi * tau) ** 2
+    else:
+        world, height = stride, 0.0
+    pelvis = stride * u  # the pelvis moves one stride per cycle
+    # relative to the stance mean: 0 at mid-stance (u = SWING_SHARE + (1 − SWING_SHARE)/2)
+    mid = SWING_SHARE + 0.5 * (1 - SWING_SHARE)
+    return world - pelvis - (stride - stride * mid), height
+
+
+def _targets(phase: float, stand: dict, stride: float, cfg) -> dict:
+    out = {}
+    for s in SUPPORTS:
+        u = (phase - SWING_START[s]) % 1.0
+        lift = cfg.foot_lift if s.startswith("foot") else cfg.crutch_lift
+        dx, dz = _swing_path(u, stride, lift)
+        out[s] = stand[s] + np.array([dx, 0.0, dz])
+    return out
+
+
+def _points(model, data):
+    """World positions of the supports' reference points: foot bodies, crutch-tip sphere centres."""
+    return {s: (data.xpos[model.body(s).id] if s.startswith("foot") else data.geom_xpos[model.geom(s).id]).copy()
+            for s in SUPPORTS}
+
+
+def _solve(model, data, root, targets, q, joint_qpos, joint_dof, iters: int = 60) -> np.ndarray:
+    """Joint angles putting each support's point on its (x, z) target with flat feet (damped Gauss–Newton)."""
+    jacp = np.zeros((3, model.nv))
+    lo, hi = model.jnt_range[[model.joint(n).id for n in M.JOINTS]].T
+    legs = {"foot_r": [0, 1, 2], "foot_l": [3, 4, 5]}
+    for _ in range(iters):
+        data.qpos[:7] = root
+        data.qpos[joint_qpos] = q
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)  # the Jacobians need cdof
+        pts = _points(model, data)
+        rows, res = [], []
+        for s in SUPPORTS:
+            if s.startswith("foot"):
+                mujoco.mj_jacBody(model, data, jacp, None, model.body(s).id)
+            else:
+                mujoco.mj_jacGeom(model, data, jacp, None, model.geom(s).id)
+            for ax in (0, 2):
+                rows.append(jacp[ax, joint_dof].copy())
+                res.append(targets[s][ax] - pts[s][ax])
+        pitch = 2 * np.arctan2(root[5], root[3])  # trunk pitch of a pure-pitch root quaternion
+        for s, idx in legs.items():  # flat foot: trunk pitch + hip + knee + ankle = 0 (eqs. 11–12)
+            row = np.zeros(len(q))
+            row[idx] = 1.0
+            rows.append(row)
+            res.append(-(pitch + q[idx].sum()))
+        J, r = np.array(rows), np.array(res)
+        dq = np.linalg.solve(J.T @ J + 1e-3 * np.eye(len(q)), J.T @ r)
+        q = np.clip(q + np.clip(dq, -0.05, 0.05), lo, hi)  # small steps: stay on the branch of the stand pose
+        if np.abs(r).max() < 1e-5:
+            break
+    return q
+
+
+def build_reference(model: mujoco.MjModel, cfg, samples: int = 200) -> GaitReference:
+    """Solve the reference cycle of ``cfg`` (an ``EnvConfig``) on ``model`` (its ``stand`` keyframe)."""
+    data = mujoco.MjData(model)
+    key = model.key("stand").id
+    mujoco.mj_resetDataKeyframe(model, data, key)
+    mujoco.mj_kinematics(model, data)
+    joint_qpos = np.array([model.joint(n).qposadr[0] for n in M.JOINTS])
+    joint_dof = np.array([model.joint(n).dofadr[0] for n in M.JOINTS])
+    root = data.qpos[:7].copy()
+    stand = {s: p - root[:3] for s, p in _points(model, data).items()}
+    for s in SUPPORTS:  # the supports' mean places: crutches within the arms' reach, feet behind the CoM
+        stand[s][0] += cfg.crutch_shift if s.startswith("crutch") else cfg.foot_shift
+    q = data.qpos[joint_qpos].copy()
+    # the crutch-tip distance from the shoulder is longest near 0.5 rad of elbow flexion; the standing pose
+    # (0.35) is on the extended side, which cannot shorten the arm by a lowered pelvis: start bent (and the
+    # knees, straight in the standing pose, where shortening the leg has no first-order solution)
+    names = list(M.JOINTS)
+    for s, sign in (("r", 1.0), ("l", -1.0)):
+        q[names.index(f"elbow_{s}")] = sign * ELBOW_START
+        q[names.index(f"knee_{s}")] = KNEE_START
+    lowered = root - np.r_[0, 0, cfg.pelvis_drop, 0, 0, 0, 0]
+    q = _solve(model, data, lowered, {s: root[:3] + p for s, p in stand.items()}, q, joint_qpos, joint_dof,
+               iters=300)
+    root[2] -= cfg.pelvis_drop
+    for s in SUPPORTS:  # targets are relative to the pelvis; the supports stay on the floor
+        stand[s][2] += cfg.pelvis_drop
+    stride = 2.0 * cfg.step_length
+    period = stride / cfg.desired_velocity
+    phases = np.arange(samples) / samples
+    joints = np.zeros((samples, len(joint_qpos)))
+    for _ in range(2):  # the second pass starts phase 0 from the end of the cycle: a periodic solution
+        for k, p in enumerate(phases):
+            targets = {s: root[:3] + t for s, t in _targets(p, stand, stride, cfg).items()}
+            q = joints[k] = _solve(model, data, root, targets, q, joint_qpos, joint_dof)
+    dphase = 1.0 / samples
+    vel = (np.roll(joints, -1, 0) - np.roll(joints, 1, 0)) / (2 * dphase * period)
+    return GaitReference(phase=phases, joints=joints, joint_velocities=vel, root_height=float(root[2]),
+                         root_quat=root[3:7].copy(), velocity=float(cfg.desired_velocity), period=float(period))
