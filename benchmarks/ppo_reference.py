@@ -61,7 +61,7 @@ def config(net: str, steps: int, seed: int) -> PPOConfig:
                 total_iterations=it, seed=seed, checkpoint_every=50, tensorboard=False, progress_bar=False)
     if net == "cleanrl":
         base.update(hidden_sizes=[64, 64], input_activation="none", ent_coef=0.0, ent_coef_decay=1.0,
-                    anneal_lr=True, clip_vloss=True)
+                    anneal_lr=True, clip_vloss=True, update_impl="autograd")  # the compiled update: 1 layer
     return PPOConfig(**base)  # paper preset algorithm otherwise (dataclass defaults)
 
 

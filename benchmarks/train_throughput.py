@@ -134,7 +134,7 @@ def sb3(env_id: str, iterations: int, num_steps: int) -> dict:
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-    from exocrutch.ppo.threads import limit_threads
+    from exocrutch.ppo.trainer import limit_threads
 
     class Timer(BaseCallback):
         def __init__(self):
@@ -174,7 +174,7 @@ def main() -> None:
     ap.add_argument("--iterations", type=int, default=4, help="iterations per learner run (first is warm-up)")
     ap.add_argument("--shapes", default="16x128,1x2048", help="NxT rollout shapes (N*T = batch per iteration)")
     ap.add_argument("--threads", default="1,2", help="simulator threads to try (batched env only)")
-    ap.add_argument("--impls", default="fused", help="update_impl values to time (fused, torch_fused, autograd)")
+    ap.add_argument("--impls", default="fused", help="update_impl values to time (fused, autograd)")
     ap.add_argument("--physics-seconds", type=float, default=3.0)
     ap.add_argument("--no-sb3", action="store_true")
     args = ap.parse_args()

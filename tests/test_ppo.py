@@ -17,9 +17,10 @@ import torch
 from exocrutch.ppo import (TIMING_COLUMNS, CheckpointError, ConfigError, PPOConfig, compute_gae, entropy_coef,
                            export_onnx, load_policy, preset_path, train)
 from exocrutch.ppo.cli import build_config, export_command
-from exocrutch.ppo.networks import (LossCoefs, NetSpec, clip_grad_norm_, clipped_surrogate, init_params,
-                                    ppo_loss_and_grad, ppo_loss_autograd, torch_forward, views)
-from exocrutch.ppo.trainer import _autograd_step, compiled_ppo_update
+from exocrutch.ppo.fastupdate import Samples, compiled_update
+from exocrutch.ppo.learner import autograd_gradient
+from exocrutch.ppo.networks import (LossCoefs, NetSpec, clip_grad_norm_, clipped_surrogate, init_params, torch_forward,
+                                    views)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -39,7 +40,7 @@ def rows(run: Path) -> list[dict[str, str]]:
 
 
 def weights(run: Path) -> torch.Tensor:
-    return torch.load(run / "policy.pt", weights_only=False)["params"]
+    return load_policy(run).params
 
 
 def snapshot(folder: Path) -> dict[str, str]:
@@ -112,31 +113,6 @@ def test_entropy_coef_decay(ref_run):
     np.testing.assert_allclose(coefs, [1e-3 * 0.99**i for i in range(6)], rtol=1e-12)
 
 
-@pytest.mark.parametrize("hidden,clip_vloss,norm_adv", [((200,), False, True), ((7, 9), True, False)])
-def test_fused_gradients_equal_autograd(hidden, clip_vloss, norm_adv):
-    torch.manual_seed(0)
-    D, A, B = 11, 3, 64
-    spec = NetSpec(D, A, hidden)
-    flat = init_params(spec, 1.0, torch.Generator().manual_seed(1)).double()
-    flat += 0.2 * torch.randn_like(flat)
-    batch = {"u": torch.tanh(torch.randn(B, D, dtype=torch.float64)), "a": torch.randn(B, A, dtype=torch.float64),
-             "adv": torch.randn(B, dtype=torch.float64), "ret": torch.randn(B, dtype=torch.float64)}
-    with torch.no_grad():  # old log-probs/values near the current ones: ratios inside and outside the clip range
-        from exocrutch.ppo.networks import torch_forward
-        mu, std, v = torch_forward(views(flat, spec), batch["u"], spec)
-        batch["logp"] = torch.distributions.Normal(mu, std).log_prob(batch["a"]).sum(1) + 0.3 * torch.randn(B,
-                                                                                                           dtype=torch.float64)
-        batch["v"] = v + 0.3 * torch.randn(B, dtype=torch.float64)
-    c = LossCoefs(0.2, 1e-2, 0.5, norm_adv, clip_vloss, 0.2)
-    p = flat.clone().requires_grad_(True)
-    loss, stats_ref = ppo_loss_autograd(views(p, spec), batch, c, spec)
-    loss.backward()
-    grad, stats = ppo_loss_and_grad(views(flat, spec), batch, c, spec)
-    assert 0.0 < float(stats[4]) < 1.0  # some samples clipped, some not
-    torch.testing.assert_close(grad, p.grad, rtol=0, atol=1e-6)
-    torch.testing.assert_close(stats, stats_ref, rtol=0, atol=1e-9)
-
-
 # ----------------------------------------------------------------------------------------------
 # compiled (numba) update == autograd reference + clip + torch Adam
 # ----------------------------------------------------------------------------------------------
@@ -158,6 +134,10 @@ def update_problem(dtype, n=200, D=17, A=3, H=48, seed=0):
     return spec, flat, data, perms
 
 
+def samples_of(data: dict[str, torch.Tensor]) -> Samples:
+    return Samples(*(data[k].numpy() for k in Samples._fields))
+
+
 def reference_update(spec, flat, data, perms, mb, c, max_grad_norm):
     """The trainer's autograd path: per minibatch autograd gradient, global-norm clip, torch fused Adam."""
     p = torch.nn.Parameter(flat.clone())
@@ -166,7 +146,7 @@ def reference_update(spec, flat, data, perms, mb, c, max_grad_norm):
     for perm in perms:
         shuffled = {k: x[torch.from_numpy(perm)] for k, x in data.items()}
         for s in range(0, len(perm), mb):
-            p.grad, stats = _autograd_step(p, None, {k: x[s:s + mb] for k, x in shuffled.items()}, c, spec)
+            p.grad, stats = autograd_gradient(p, {k: x[s:s + mb] for k, x in shuffled.items()}, c, spec)
             stats_sum += stats
             norms.append(float(clip_grad_norm_(p.grad, max_grad_norm)))
             opt.step()
@@ -184,7 +164,8 @@ def test_compiled_update_equals_autograd(dtype, clip_vloss, norm_adv, max_grad_n
         assert max(norms) > 0.5  # clipping was active
     p = torch.nn.Parameter(flat.clone())
     opt = torch.optim.Adam([p], lr=1e-2, eps=1e-5, fused=True)
-    stats, n_mb = compiled_ppo_update(opt, data, perms, 64, c, spec, max_grad_norm)
+    stats, n_mb = compiled_update(opt, samples_of(data), perms, 64, c, spec, max_grad_norm)
+    stats = torch.from_numpy(stats)
     assert n_mb == 8 == len(norms)
     st, st_ref = opt.state[p], opt_ref.state[p_ref]
     assert float(st["step"]) == float(st_ref["step"]) == 8 and st["step"].dtype == st_ref["step"].dtype
@@ -210,22 +191,22 @@ def test_compiled_update_without_blas_matches(tmp_path):
 
     spec, flat, data, perms = update_problem(torch.float64, n=70, D=5, A=2, H=6)
     c = LossCoefs(0.2, 1e-2, 0.5, True, True, 0.2)
-    torch.save({"flat": flat, "data": data, "perms": perms}, tmp_path / "prob.pt")
+    np.savez(tmp_path / "prob.npz", flat=flat.numpy(), perms=perms, **{k: v.numpy() for k, v in data.items()})
     code = f"""
 import torch, numpy as np
 from exocrutch.ppo import fastupdate
 assert not fastupdate.HAVE_BLAS
 from exocrutch.ppo.networks import LossCoefs, NetSpec
-from exocrutch.ppo.trainer import compiled_ppo_update
-d = torch.load({str(tmp_path / "prob.pt")!r}, weights_only=False)
-p = torch.nn.Parameter(d["flat"].clone()); opt = torch.optim.Adam([p], lr=1e-2, eps=1e-5, fused=True)
-compiled_ppo_update(opt, d["data"], d["perms"], 64, LossCoefs(0.2, 1e-2, 0.5, True, True, 0.2), NetSpec(5, 2, (6,)), 0.5)
-torch.save(p.data, {str(tmp_path / "out.pt")!r})
+d = np.load({str(tmp_path / "prob.npz")!r})
+p = torch.nn.Parameter(torch.from_numpy(d["flat"])); opt = torch.optim.Adam([p], lr=1e-2, eps=1e-5, fused=True)
+fastupdate.compiled_update(opt, fastupdate.Samples(*(d[k] for k in fastupdate.Samples._fields)), d["perms"], 64,
+                           LossCoefs(0.2, 1e-2, 0.5, True, True, 0.2), NetSpec(5, 2, (6,)), 0.5)
+np.save({str(tmp_path / "out.npy")!r}, p.data.numpy())
 """
     env = {**__import__("os").environ, "EXOCRUTCH_NO_BLAS": "1"}
     subprocess.run([sys.executable, "-c", code], check=True, env=env, timeout=600)
     p_ref, *_ = reference_update(spec, flat, data, perms, 64, c, 0.5)
-    torch.testing.assert_close(torch.load(tmp_path / "out.pt"), p_ref.data, rtol=1e-10, atol=1e-12)
+    torch.testing.assert_close(torch.from_numpy(np.load(tmp_path / "out.npy")), p_ref.data, rtol=1e-10, atol=1e-12)
 
 
 def test_compiled_tanh_accuracy():
@@ -240,13 +221,12 @@ def test_compiled_tanh_accuracy():
 
 
 def test_update_impls_agree_in_training(tmp_path):
-    """One iteration (same rollout): compiled, torch hand-written and autograd updates give the same weights."""
+    """One iteration (same rollout): the compiled and the autograd update give the same weights."""
     w = {}
-    for impl in ("fused", "torch_fused", "autograd"):
+    for impl in ("fused", "autograd"):
         train(small_cfg(total_iterations=1, update_impl=impl), tmp_path / impl)
         w[impl] = weights(tmp_path / impl)
     torch.testing.assert_close(w["fused"], w["autograd"], rtol=1e-5, atol=1e-5)
-    torch.testing.assert_close(w["torch_fused"], w["autograd"], rtol=1e-5, atol=1e-5)
     assert not torch.equal(w["fused"], init_params(NetSpec(3, 1, (200,)), 1.0, torch.Generator().manual_seed(3)))
 
 
@@ -361,7 +341,9 @@ def test_onnx_matches_torch_policy(ref_run, tmp_path):
 @pytest.mark.parametrize("kw,words", [
     ({"learning_rate": -0.1}, ["learning_rate", "-0.1", "> 0"]),
     ({"gamma": 1.5}, ["gamma", "1.5", "[0, 1]"]),
-    ({"update_impl": "jax"}, ["update_impl", "'fused'", "'torch_fused'", "'autograd'"]),
+    ({"update_impl": "jax"}, ["update_impl", "'fused'", "'autograd'"]),
+    ({"update_impl": "torch_fused"}, ["update_impl", "'fused'", "'autograd'"]),  # retired
+    ({"hidden_sizes": [16, 8]}, ["update_impl='fused'", "one hidden layer", "update_impl='autograd'"]),
     ({"num_envs": 0}, ["num_envs", ">= 1"]),
     ({"hidden_sizes": []}, ["hidden_sizes"]),
     ({"minibatch_size": 1000}, ["minibatch_size", "128"]),
@@ -402,7 +384,7 @@ def test_resume_with_different_config_fails_untouched(ref_run, tmp_path):
     with pytest.raises(ConfigError) as e:
         train(small_cfg(learning_rate=1e-3), run, resume=True)
     assert "learning_rate (saved 0.0003, given 0.001)" in str(e.value) and "\n" not in str(e.value)
-    with pytest.raises(ConfigError, match="already exists"):
+    with pytest.raises(ConfigError, match=r"already exists.*exocrutch train --resume"):
         train(small_cfg(), run)  # fresh run into a used folder
     assert snapshot(run) == before
 
@@ -414,13 +396,14 @@ def test_corrupt_checkpoint_fails_untouched(ref_run, tmp_path):
     before = snapshot(run)
     with pytest.raises(CheckpointError) as e:
         train(small_cfg(total_iterations=8), run, resume=True)
-    assert "corrupt" in str(e.value) and "\n" not in str(e.value)
+    msg = str(e.value)  # (the tmp folder's name has "corrupt" in it too)
+    assert "ckpt_00000006.pt is truncated or corrupt" in msg and "\n" not in msg, msg
     assert snapshot(run) == before
     for p in (run / "checkpoints").iterdir():
         p.unlink()
     with pytest.raises(CheckpointError, match="no checkpoint"):
         train(small_cfg(total_iterations=8), run, resume=True)
-    with pytest.raises(CheckpointError, match="corrupt"):
+    with pytest.raises(CheckpointError, match="config.yaml is truncated or corrupt"):
         load_policy(run / "checkpoints" / "../config.yaml")
 
 
@@ -440,3 +423,51 @@ def test_episode_means_of_info_keys_are_logged(tmp_path):
     assert all(np.isfinite(float(r["x_velocity"])) for r in rows)
     assert float(rows[0]["reward_crutch_reaction_force"]) == 0.0  # baseline: the term is off, the load is not
     assert max(load) > 0.0
+
+
+# ----------------------------------------------------------------------------------------------
+# finished runs, Ctrl-C (the CLI)
+# ----------------------------------------------------------------------------------------------
+def cli(*args: str):
+    from typer.testing import CliRunner
+
+    from exocrutch.cli import app
+
+    return CliRunner().invoke(app, list(args))
+
+
+def test_finished_run_is_extended_with_resume(tmp_path):
+    run = tmp_path / "run"
+    small_cfg(total_iterations=3).to_yaml(tmp_path / "short.yaml")
+    r = cli("train", "--preset", str(tmp_path / "short.yaml"), "--run-dir", str(run))
+    assert r.exit_code == 0, r.output
+    assert sorted(p.name for p in (run / "checkpoints").iterdir()) == ["ckpt_00000002.pt", "ckpt_00000003.pt"]
+    r = cli("train", "--resume", str(run), "--set", "total_iterations=5")  # the final checkpoint makes this work
+    assert r.exit_code == 0, r.output
+    assert [int(x["iteration"]) for x in rows(run)] == [1, 2, 3, 4, 5]
+    assert [int(x["env_steps"]) for x in rows(run)] == [128 * i for i in range(1, 6)]
+    assert load_policy(run).meta["iteration"] == 5
+    assert json.loads((run / "meta.json").read_text())["resumes"][0]["from_iteration"] == 3
+
+
+def test_ctrl_c_says_where_it_stopped_and_how_to_resume(tmp_path, monkeypatch):
+    from exocrutch.ppo.learner import Learner
+
+    update, calls = Learner.update, []
+
+    def interrupted_update(self, rollout, done):
+        calls.append(done)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return update(self, rollout, done)
+
+    monkeypatch.setattr(Learner, "update", interrupted_update)
+    small_cfg().to_yaml(tmp_path / "cfg.yaml")
+    r = cli("train", "--preset", str(tmp_path / "cfg.yaml"), "--run-dir", str(tmp_path / "run"))
+    assert r.exit_code == 130, r.output
+    lines = r.output.strip().splitlines()
+    assert len(lines) == 1 and "stopped in iteration 3 of 6" in lines[0] and "checkpoint of iteration 2" in lines[0]
+    assert f"exocrutch train --resume {tmp_path / 'run'}" in lines[0]
+    monkeypatch.setattr(Learner, "update", update)
+    assert cli("train", "--resume", str(tmp_path / "run")).exit_code == 0
+    assert len(rows(tmp_path / "run")) == 6

@@ -67,18 +67,24 @@ def train(
     w_crutch: Optional[float] = typer.Option(None, help="w_crutch_reaction_force (Table IV); 0 = baseline"),
     seed: int = typer.Option(0, help="random seed"),
     run_dir: Optional[Path] = typer.Option(None, help="run folder (default runs/<preset>-w<w>-s<seed>-<time>)"),
-    resume: Optional[Path] = typer.Option(None, help="continue this run folder from its last checkpoint"),
+    resume: Optional[Path] = typer.Option(None, help="continue this run folder from its last checkpoint (also a "
+                                          "finished run, with --set total_iterations=N)"),
     set_: list[str] = typer.Option([], "--set", help="config override key=value (env_kwargs.name=value too)"),
+    trust_config: bool = typer.Option(False, "--trust-config", help="let a YAML preset or resumed run name its own "
+                                      "vec_env_fn / env_id module (imports and runs that code)"),
 ):
     """Train a controller with the paper's PPO (Tables II–III)."""
     from exocrutch.envs import EnvConfigError
-    from exocrutch.ppo import CheckpointError, ConfigError
+    from exocrutch.ppo import CheckpointError, ConfigError, TrainingInterrupted
     from exocrutch.ppo.cli import train_command
 
     try:
-        path = train_command(preset, w_crutch, seed, run_dir, resume, set_)
+        path = train_command(preset, w_crutch, seed, run_dir, resume, set_, trust_config)
     except (ConfigError, CheckpointError, EnvConfigError) as e:
         _fail(str(e))
+    except TrainingInterrupted as e:
+        typer.secho(str(e), err=True, fg=typer.colors.YELLOW)
+        raise typer.Exit(130) from None
     typer.echo(f"policy: {path}")
 
 
@@ -94,6 +100,24 @@ def export(
     try:
         typer.echo(f"wrote {export_command(run, onnx)}")
     except (ConfigError, CheckpointError, FileNotFoundError) as e:
+        _fail(str(e))
+
+
+@app.command()
+def convert(
+    paths: list[Path] = typer.Argument(..., help="policy.pt / checkpoint files or run folders"),
+):
+    """Rewrite old pickle-based policy and checkpoint files once in the safe format (tensors + JSON).
+
+    They are read with torch's restricted unpickler: a file holding anything but tensors, arrays and plain data is
+    refused and nothing in it runs. Convert only files whose origin you know."""
+    from exocrutch.ppo import CheckpointError
+    from exocrutch.ppo.cli import convert_command
+
+    try:
+        for path, converted in convert_command(paths):
+            typer.echo(f"converted {path}" if converted else f"{path}: already in the safe format")
+    except CheckpointError as e:
         _fail(str(e))
 
 
@@ -135,6 +159,8 @@ def sweep(
     jobs: Optional[int] = typer.Option(None, help="runs at a time (default: number of CPU cores)"),
     ray: Optional[str] = typer.Option(None, "--ray", help="run as Ray tasks: 'local' (start Ray here), 'auto' or "
                                       "a cluster ADDRESS (the sweep folder must be shared)"),
+    trust_config: bool = typer.Option(False, "--trust-config", help="let a YAML preset name its own vec_env_fn / "
+                                      "env_id module (imports and runs that code)"),
 ):
     """Train the Table IV grid: every weight x every seed, one PPO run each; resumable."""
     from exocrutch.study import SweepSpec, run_sweep
@@ -143,7 +169,7 @@ def sweep(
         _fail("--jobs must be >= 1")
     try:
         spec = SweepSpec(str(sweep_dir), _numbers(weights, float, "weights"), _numbers(seeds, int, "seeds"),
-                         preset, env_preset, list(set_), small)
+                         preset, env_preset, list(set_), small, trust_config)
         man = run_sweep(spec, jobs=jobs, ray_address=ray, echo=typer.echo)
     except _study_errors() as e:
         _fail(str(e))

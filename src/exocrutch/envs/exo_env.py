@@ -10,6 +10,16 @@ from exocrutch.envs.config import EnvConfig
 from exocrutch.envs.core import Sim, observation_layout
 
 
+#: env_kwargs that set up the batched simulator (``ExoCrutchVectorEnv``), not the task: the single env ignores them
+#: so that one env_kwargs dict serves both envs
+SIMULATOR_KWARGS = ("num_threads",)
+
+
+def task_config(preset: str = "paper", **kwargs) -> EnvConfig:
+    """The ``EnvConfig`` that an env_kwargs dict describes (simulator options dropped); EnvConfigError if bad."""
+    return EnvConfig.from_preset(preset, **{k: v for k, v in kwargs.items() if k not in SIMULATOR_KWARGS})
+
+
 def _info(terms: dict, q: dict, i: int, unstable: bool) -> dict:
     info = {f"reward_{k}": float(v[i]) for k, v in terms.items()}
     info.update({k: float(v[i]) for k, v in q.items()})
@@ -70,10 +80,8 @@ class ExoCrutchEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 100}
 
     def __init__(self, preset: str = "paper", render_mode: str | None = None, width: int = 640, height: int = 480,
-                 camera: str = "side", num_threads: int = 1, **kwargs):
-        # num_threads is the batched simulator's; accepted here so one env_kwargs dict serves both envs
-        del num_threads
-        self.config = EnvConfig.from_preset(preset, **kwargs)
+                 camera: str = "side", **kwargs):
+        self.config = task_config(preset, **kwargs)
         self.sim = Sim(self.config, num_envs=1, num_threads=1)
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.sim.dt))}
         n = self.sim.n_act

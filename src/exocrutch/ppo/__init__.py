@@ -7,8 +7,10 @@
 
 from .config import CheckpointError, ConfigError, PPOConfig, parse_overrides
 from .export import export_onnx
+from .learner import entropy_coef
 from .policy import Policy, load_policy
-from .trainer import TIMING_COLUMNS, compute_gae, entropy_coef, make_vec_env, train
+from .rollout import compute_gae
+from .trainer import TIMING_COLUMNS, TrainingInterrupted, make_vec_env, train
 
 
 def preset_path(name: str):
@@ -23,4 +25,5 @@ def preset_path(name: str):
 
 
 __all__ = ["PPOConfig", "ConfigError", "CheckpointError", "train", "load_policy", "Policy", "export_onnx",
-           "make_vec_env", "compute_gae", "entropy_coef", "parse_overrides", "preset_path", "TIMING_COLUMNS"]
+           "make_vec_env", "compute_gae", "entropy_coef", "parse_overrides", "preset_path", "TIMING_COLUMNS",
+           "TrainingInterrupted"]

@@ -17,6 +17,12 @@ from typing import Any
 import yaml
 
 
+UPDATE_IMPLS = ("fused", "autograd")
+#: the vector-env builders a config read from a file may name without --trust-config (issue: opening a colleague's
+#: run folder must not import their code)
+TRUSTED_VEC_ENV_FNS = ("exocrutch.envs.vector:from_ppo_config",)
+
+
 class ConfigError(ValueError):
     """Invalid or incompatible PPO configuration (one-line message)."""
 
@@ -70,9 +76,8 @@ class PPOConfig:
     init_std: float = 1.0  # initial std (sets the std-head bias)
 
     # --- implementation / bookkeeping ----------------------------------------------------
-    # "fused": hand-written backward; with one hidden layer the whole K-epoch update is one numba-compiled
-    # call (ppo/fastupdate.py), otherwise the torch ops of networks.ppo_loss_and_grad.
-    # "torch_fused": always the torch hand-written path.  "autograd": torch autograd reference.
+    # "fused": the whole K-epoch update as one numba-compiled call with a hand-written backward
+    # (ppo/fastupdate.py; one hidden layer, Table III).  "autograd": torch autograd, the reference (any depth).
     update_impl: str = "fused"
     torch_threads: int = 1
     checkpoint_every: int = 100  # iterations; 0 disables checkpoints (and resume)
@@ -157,8 +162,11 @@ class PPOConfig:
         self.hidden_sizes = list(self.hidden_sizes)
         if self.input_activation not in ("tanh", "none"):
             fail("input_activation", "allowed: 'tanh', 'none'")
-        if self.update_impl not in ("fused", "torch_fused", "autograd"):
-            fail("update_impl", "allowed: 'fused', 'torch_fused', 'autograd'")
+        if self.update_impl not in UPDATE_IMPLS:
+            fail("update_impl", f"allowed: {', '.join(map(repr, UPDATE_IMPLS))}")
+        if self.update_impl == "fused" and len(self.hidden_sizes) != 1:
+            fail("update_impl", f"the compiled update needs one hidden layer, hidden_sizes={self.hidden_sizes} has "
+                                f"{len(self.hidden_sizes)}; use update_impl='autograd'")
 
     # ------------------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
@@ -194,7 +202,9 @@ class PPOConfig:
         return cls.from_dict(data, **overrides)
 
     def to_yaml(self, path: str | Path) -> None:
-        Path(path).write_text(yaml.safe_dump(self.to_dict(), sort_keys=False))
+        from .files import atomic_write
+
+        atomic_write(path, yaml.safe_dump(self.to_dict(), sort_keys=False))
 
     def with_overrides(self, **overrides: Any) -> "PPOConfig":
         return self.from_dict(self.to_dict(), **overrides)
@@ -225,3 +235,21 @@ def parse_overrides(items: list[str] | None) -> dict[str, Any]:
         else:
             out[key] = value
     return out
+
+
+def check_trusted(values: dict[str, Any], source: str | Path, hint: str = "pass --trust-config to allow it") -> None:
+    """Refuse the names in a config read from ``source`` (a file) that would import code: a ``vec_env_fn`` other
+    than the project's own builders, an ``env_id`` that is not already in Gymnasium's registry or that has the
+    ``module:EnvName`` form (gymnasium.make imports the module).  ``--trust-config`` skips this check."""
+    import gymnasium
+
+    import exocrutch  # noqa: F401  (registers ExoCrutch-v0)
+
+    fn = values.get("vec_env_fn")
+    if fn is not None and fn not in TRUSTED_VEC_ENV_FNS:
+        raise ConfigError(f"{source}: vec_env_fn={fn!r} would import and run code the file names; allowed: null, "
+                          f"{', '.join(TRUSTED_VEC_ENV_FNS)}; {hint}")
+    env_id = values.get("env_id", "ExoCrutch-v0")
+    if not isinstance(env_id, str) or ":" in env_id or env_id not in gymnasium.registry:
+        raise ConfigError(f"{source}: env_id={env_id!r} is not a registered environment (a 'module:Env' id imports "
+                          f"that module); allowed: registered ids such as ExoCrutch-v0; {hint}")

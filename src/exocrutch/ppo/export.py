@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .networks import torch_forward_actor, views
+from .networks import preprocess_torch, torch_forward, views
 from .policy import Policy, load_policy
 
 
@@ -37,7 +37,7 @@ class DeterministicActor(torch.nn.Module):
         if self.clip != float("inf"):
             x = torch.clamp(x, -self.clip, self.clip)
         p = {k: getattr(self, f"p{i}") for i, k in enumerate(self.names)}
-        mean = torch_forward_actor(p, x, self.spec)
+        mean = torch_forward(p, preprocess_torch(x, self.spec), self.spec, critic=False)[0]
         action = torch.maximum(torch.minimum(mean, self.act_high), self.act_low)
         return action, mean
 

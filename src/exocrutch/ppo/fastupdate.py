@@ -1,8 +1,9 @@
 """The whole PPO update of one iteration, compiled with numba (``update_impl="fused"``, 1 hidden layer).
 
 :func:`ppo_update` runs all ``update_epochs`` x minibatch steps of one iteration in one compiled call:
-gather the minibatch, forward both MLPs, clipped-PPO loss, hand-written backward (the same maths as
-:func:`exocrutch.ppo.networks.ppo_loss_and_grad`), global gradient-norm clip (the rule of
+gather the minibatch, forward both MLPs, clipped-PPO loss (eqs. 2-4 of the paper with Table II's
+coefficients), hand-written backward (the gradient of :func:`exocrutch.ppo.networks.ppo_loss_autograd`,
+against which the tests check it), global gradient-norm clip (the rule of
 ``torch.nn.utils.clip_grad_norm_``) and Adam (the arithmetic of torch's fused CPU Adam, state kept in the
 torch optimizer's own tensors, so checkpoints are unchanged).  The minibatch order (``perms``) is drawn by
 the caller from the trainer's RNG, exactly as in the torch paths.
@@ -17,35 +18,43 @@ autograd reference).  tanh in float32 is a rational approximation (Eigen's/XLA's
 vectorisable); in float64 it is libm's.  fastmath is restricted to re-association/contraction/reciprocal
 (no "no-NaN"/"no-inf" assumptions).  A run is deterministic on one machine.  If numpy's OpenBLAS cannot be
 found the products fall back to plain compiled loops (correct, slower).
+
+:func:`compiled_update` is the Python side: it checks the torch optimizer, builds the kernel's arguments (the
+parameter and gradient views of :class:`Net`, the Adam state, the samples, the coefficients) and counts the
+Adam steps.
 """
 
 from __future__ import annotations
 
-import glob
 import math
 import os
+from typing import NamedTuple
 
 import numpy as np
+import torch
 from numba import njit, types
 from numba.extending import overload
 
+from .networks import LOG_2PI, LossCoefs, NetSpec, views
+
 FASTMATH = {"nsz", "arcp", "contract", "reassoc"}
-LOG_2PI = math.log(2.0 * math.pi)
 
 
 # ------------------------------------------------------------------------------------------------
 # BLAS: numpy's bundled OpenBLAS, called by symbol (cacheable)
 # ------------------------------------------------------------------------------------------------
 def _find_blas():
-    """Return (sgemm, dgemm) numba external functions from numpy's OpenBLAS, or (None, None)."""
+    """Return (sgemm, dgemm) numba external functions from numpy's OpenBLAS, or (None, None).
+
+    threadpoolctl finds the OpenBLAS that numpy loaded (the same search limits its threads while training)."""
     try:
         import llvmlite.binding as ll
+        from threadpoolctl import threadpool_info
     except ImportError:  # pragma: no cover
         return None, None
-    root = os.path.dirname(np.__file__)
-    paths = (glob.glob(os.path.join(root, "..", "numpy.libs", "*openblas*"))
-             + glob.glob(os.path.join(root, ".dylibs", "*openblas*"))
-             + glob.glob(os.path.join(root, "..", "scipy_openblas*", "lib", "*openblas*")))
+    numpy_root = os.path.dirname(os.path.dirname(np.__file__))
+    paths = sorted((i["filepath"] for i in threadpool_info() if i.get("internal_api") == "openblas"),
+                   key=lambda p: not p.startswith(numpy_root))  # numpy's own first
     for path in paths:
         try:
             ll.load_library_permanently(path)
@@ -72,6 +81,9 @@ HAVE_BLAS = _SGEMM is not None
 # numba's on-disk cache is keyed by this file, not by the BLAS found: only the BLAS build is cached (the
 # plain-loop build must never be loaded by a process that has BLAS, nor the reverse)
 _JIT = dict(cache=HAVE_BLAS, fastmath=FASTMATH, error_model="numpy", nogil=True)
+# the kernel's pieces are inlined into ppo_update in numba's IR: the compiled code, and so the rounding that fastmath
+# allows, is that of one function (compiled as separate functions, a run's bits change: measured)
+_PIECE = dict(inline="always", **_JIT)
 _ROW_MAJOR, _NO_TRANS, _TRANS = 101, 111, 112
 
 
@@ -148,198 +160,318 @@ def tanh_array(x, out):
 
 
 # ------------------------------------------------------------------------------------------------
+# the kernel's arguments
+# ------------------------------------------------------------------------------------------------
+class Net(NamedTuple):
+    """A one-hidden-layer actor-critic pair as views of one flat vector (the parameters, or their gradient), in
+    the layout of :class:`exocrutch.ppo.networks.NetSpec` (Table III: one tanh hidden layer per net)."""
+
+    flat: np.ndarray  # the whole vector (gradient clip and Adam run over it)
+    in_W: np.ndarray  # 2H x D: first layers of actor (rows < H) and critic (rows >= H)
+    in_b: np.ndarray  # 2H
+    actor_W: np.ndarray  # 2A x H: mean head (rows < A), std head pre-softplus (rows >= A)
+    actor_b: np.ndarray  # 2A
+    critic_W: np.ndarray  # H
+    critic_b: np.ndarray  # 1
+
+    @classmethod
+    def of(cls, flat: np.ndarray, spec: NetSpec) -> "Net":
+        v = {k: t.numpy() for k, t in views(torch.from_numpy(flat), spec).items()}
+        return cls(flat, v["in.W"], v["in.b"], v["a_out.W"], v["a_out.b"], v["c_out.W"].reshape(-1), v["c_out.b"])
+
+
+class Adam(NamedTuple):
+    """torch.optim.Adam's state tensors (as numpy views) and hyper-parameters."""
+
+    exp_avg: np.ndarray
+    exp_avg_sq: np.ndarray
+    steps_done: float
+    lr: float
+    beta1: float
+    beta2: float
+    eps: float
+
+
+class Samples(NamedTuple):
+    """The iteration's n training samples (rows)."""
+
+    u: np.ndarray  # n x D preprocessed policy inputs
+    a: np.ndarray  # n x A sampled actions
+    logp: np.ndarray  # their log-probabilities when sampled
+    adv: np.ndarray  # GAE advantages
+    ret: np.ndarray  # value targets (advantages + values)
+    v: np.ndarray  # values when sampled
+
+
+class Coefs(NamedTuple):
+    """Loss coefficients (:class:`exocrutch.ppo.networks.LossCoefs`) and the rest of the step's settings."""
+
+    clip_coef: float
+    ent_coef: float
+    vf_coef: float
+    norm_adv: bool
+    clip_vloss: bool
+    vf_clip_coef: float
+    max_grad_norm: float
+    min_std: float
+    minibatch_size: int
+
+
+# ------------------------------------------------------------------------------------------------
 # the update
 # ------------------------------------------------------------------------------------------------
 @njit(**_JIT)
-def ppo_update(params, exp_avg, exp_avg_sq, step0, U, Act, logp_old, adv_all, ret_all, v_old, perms, mb,
-               D, H, A, clip_coef, ent_coef, vf_coef, norm_adv, clip_vloss, vf_clip_coef, max_grad_norm,
-               lr, beta1, beta2, eps, min_std, stats):
-    """All minibatch steps of one iteration, in place on params / exp_avg / exp_avg_sq.
+def ppo_update(net, grad, adam, samples, perms, c, stats):
+    """All minibatch steps of one iteration, in place on ``net`` (parameters) and ``adam`` (moments).
 
-    params: flat vector in the layout of ``NetSpec(D, A, (H,))``; exp_avg, exp_avg_sq: Adam moments;
-    step0: Adam steps done before; U (n x D) preprocessed inputs, Act (n x A) actions, logp_old, adv_all,
-    ret_all, v_old (n); perms (K x n) minibatch order per epoch; stats (5,) float64: sums over minibatches
-    of [pg_loss, v_loss, entropy, approx_kl, clipfrac].  Returns the number of minibatch steps.
+    net, grad: :class:`Net` views of the parameters and of a gradient buffer of the same layout; adam:
+    :class:`Adam`; samples: :class:`Samples`; perms (K x n): the sample order of each epoch; c: :class:`Coefs`;
+    stats (5,) float64: sums over minibatches of [pg_loss, v_loss, entropy, approx_kl, clipfrac].  Returns the
+    number of minibatch steps.
     """
-    F = params.dtype.type
-    one, zero, half = F(1.0), F(0.0), F(0.5)
+    dtype, mb = net.flat.dtype, c.minibatch_size
+    H2, D = net.in_W.shape
+    A2 = net.actor_W.shape[0]
+    ub, h0, gz = np.empty((mb, D), dtype), np.empty((mb, H2), dtype), np.empty((mb, H2), dtype)
+    out, gout = np.empty((mb, A2), dtype), np.empty((mb, A2), dtype)
+    v, gv, advb = np.empty(mb, dtype), np.empty(mb, dtype), np.empty(mb, dtype)
     K, n = perms.shape
-    H2, A2 = 2 * H, 2 * A
-    # parameter / gradient layout (networks.NetSpec.layout with one hidden layer)
-    o_inb = H2 * D
-    o_aW = o_inb + H2
-    o_ab = o_aW + A2 * H
-    o_cW = o_ab + A2
-    o_cb = o_cW + H
-    P = o_cb + 1
-    inW = params[:o_inb].reshape((H2, D))
-    inb = params[o_inb:o_aW]
-    aW = params[o_aW:o_ab].reshape((A2, H))
-    ab = params[o_ab:o_cW]
-    cW = params[o_cW:o_cb]
-    grad = np.zeros(P, params.dtype)
-    g_inW = grad[:o_inb].reshape((H2, D))
-    g_inb = grad[o_inb:o_aW]
-    g_aW = grad[o_aW:o_ab].reshape((A2, H))
-    g_ab = grad[o_ab:o_cW]
-    g_cW = grad[o_cW:o_cb]
-
-    ub = np.empty((mb, D), params.dtype)
-    h0 = np.empty((mb, H2), params.dtype)
-    gz = np.empty((mb, H2), params.dtype)
-    out = np.empty((mb, A2), params.dtype)
-    gout = np.empty((mb, A2), params.dtype)
-    v = np.empty(mb, params.dtype)
-    gv = np.empty(mb, params.dtype)
-    advb = np.empty(mb, params.dtype)
-
-    cst = 0.5 * A * LOG_2PI
-    ent_const = 0.5 * A * (1.0 + LOG_2PI)
-    lo, hi = 1.0 - clip_coef, 1.0 + clip_coef
-    one_m_b1, one_m_b2 = F(1.0 - beta1), F(1.0 - beta2)
-    b2 = F(beta2)
-    eps_f = F(eps)
     steps = 0
     for e in range(K):
         for s in range(0, n, mb):
             B = min(mb, n - s)
             idx = perms[e, s:s + B]
-            ubB, h0B, gzB, outB, goutB = ub[:B], h0[:B], gz[:B], out[:B], gout[:B]
-            for b in range(B):
-                ub[b, :] = U[idx[b], :]
-                advb[b] = adv_all[idx[b]]
-
-            # ---- forward: first layers of both nets in one product, then tanh
-            _gemm(False, True, ubB, inW, h0B)
-            for b in range(B):
-                for j in range(H2):
-                    h0[b, j] = _tanh(h0[b, j] + inb[j])
-            _gemm(False, True, h0B[:, :H], aW, outB)  # actor heads (mean | std pre-activation)
-            for b in range(B):
-                acc = zero
-                for j in range(H):
-                    acc += h0[b, H + j] * cW[j]
-                v[b] = acc + params[o_cb]
-                for k in range(A2):
-                    out[b, k] += ab[k]
-
-            # ---- advantage normalisation (per minibatch, sample std + 1e-8)
-            if norm_adv:
-                m = 0.0
-                for b in range(B):
-                    m += advb[b]
-                m /= B
-                if B >= 2:
-                    var = 0.0
-                    for b in range(B):
-                        var += (advb[b] - m) ** 2
-                    sd = math.sqrt(var / (B - 1)) + 1e-8
-                    for b in range(B):
-                        advb[b] = F((advb[b] - m) / sd)
-                else:
-                    for b in range(B):
-                        advb[b] = F(advb[b] - m)
-
-            # ---- loss and its gradient w.r.t. the head outputs (per sample)
-            pg_sum = vl_sum = ent_sum = kl_sum = cf_sum = 0.0
-            for b in range(B):
-                i = idx[b]
-                logp = -cst
-                slog = 0.0
-                for k in range(A):
-                    sp = out[b, A + k]
-                    std = (sp if sp > 20.0 else math.log1p(math.exp(sp))) + min_std
-                    z = (Act[i, k] - out[b, k]) / std
-                    ls = math.log(std)
-                    logp -= 0.5 * z * z + ls
-                    slog += ls
-                logratio = logp - logp_old[i]
-                ratio = math.exp(logratio)
-                a_ = advb[b]
-                pg1 = -a_ * ratio
-                pg2 = -a_ * min(max(ratio, lo), hi)
-                pg_sum += max(pg1, pg2)
-                ent_sum += slog
-                kl_sum += (ratio - 1.0) - logratio
-                if abs(ratio - 1.0) > clip_coef:
-                    cf_sum += 1.0
-                g_logp = (-a_ if pg1 >= pg2 else 0.0) * ratio / B
-                for k in range(A):
-                    sp = out[b, A + k]
-                    std = (sp if sp > 20.0 else math.log1p(math.exp(sp))) + min_std
-                    inv = 1.0 / std
-                    z = (Act[i, k] - out[b, k]) * inv
-                    gout[b, k] = F(g_logp * z * inv)
-                    g_std = (g_logp * (z * z - 1.0) - ent_coef / B) * inv
-                    gout[b, A + k] = F(g_std / (1.0 + math.exp(-sp)))  # softplus' = sigmoid
-                err = v[b] - ret_all[i]
-                if clip_vloss:
-                    dv = v[b] - v_old[i]
-                    vc = v_old[i] + min(max(dv, -vf_clip_coef), vf_clip_coef)
-                    l1, l2 = err * err, (vc - ret_all[i]) ** 2
-                    vl_sum += 0.5 * max(l1, l2)
-                    if l1 >= l2:
-                        gv[b] = F(err * (vf_coef / B))
-                    elif abs(dv) <= vf_clip_coef:  # clipped branch; the clamp passes the gradient
-                        gv[b] = F((vc - ret_all[i]) * (vf_coef / B))
-                    else:
-                        gv[b] = zero
-                else:
-                    vl_sum += 0.5 * err * err
-                    gv[b] = F(err * (vf_coef / B))
-            stats[0] += pg_sum / B
-            stats[1] += vl_sum / B
-            stats[2] += ent_sum / B + ent_const
-            stats[3] += kl_sum / B
-            stats[4] += cf_sum / B
-
-            # ---- backward
-            _gemm(True, False, goutB, h0B[:, :H], g_aW)  # actor head weights
-            for k in range(A2):
-                g_ab[k] = zero
-            for j in range(H):
-                g_cW[j] = zero
-            gcb = zero
-            for b in range(B):
-                for k in range(A2):
-                    g_ab[k] += gout[b, k]
-                for j in range(H):
-                    g_cW[j] += gv[b] * h0[b, H + j]
-                gcb += gv[b]
-            grad[o_cb] = gcb
-            _gemm(False, False, goutB, aW, gzB[:, :H])  # dL/dh (actor)
-            for b in range(B):
-                for j in range(H):
-                    gz[b, H + j] = gv[b] * cW[j]  # dL/dh (critic)
-                for j in range(H2):
-                    h = h0[b, j]
-                    gz[b, j] *= one - h * h
-            _gemm(True, False, gzB, ubB, g_inW)  # first-layer weights of both nets
-            for j in range(H2):
-                g_inb[j] = zero
-            for b in range(B):
-                for j in range(H2):
-                    g_inb[j] += gz[b, j]
-
-            # ---- global grad-norm clip (torch.nn.utils.clip_grad_norm_ rule) + Adam (torch fused CPU maths)
-            coef = one
-            if max_grad_norm > 0:
-                sq = 0.0
-                for p in range(P):
-                    sq += np.float64(grad[p]) * np.float64(grad[p])
-                c = max_grad_norm / (math.sqrt(sq) + 1e-6)
-                if c < 1.0:
-                    coef = F(c)
-            t = step0 + steps + 1
-            bc1 = 1.0 - beta1 ** t
-            bc2s = F(math.sqrt(1.0 - beta2 ** t))
-            step_size = F(lr / bc1)
-            for p in range(P):
-                g = grad[p] * coef
-                mp = exp_avg[p] + one_m_b1 * (g - exp_avg[p])
-                vp = exp_avg_sq[p] * b2 + one_m_b2 * g * g
-                exp_avg[p] = mp
-                exp_avg_sq[p] = vp
-                params[p] -= step_size * mp / (math.sqrt(vp) / bc2s + eps_f)
+            for b in range(B):  # gather the minibatch
+                ub[b, :] = samples.u[idx[b], :]
+                advb[b] = samples.adv[idx[b]]
+            _forward(net, ub[:B], h0[:B], out[:B], v)
+            if c.norm_adv:
+                _normalize_advantages(advb, B)
+            _loss_and_head_gradients(out, v, advb, idx, samples, c, gout, gv, stats)
+            _backward(net, grad, ub[:B], h0[:B], gz[:B], gout[:B], gv)
+            _clip_and_adam(net.flat, grad.flat, adam, c.max_grad_norm, adam.steps_done + steps + 1)
             steps += 1
     return steps
+
+
+@njit(**_PIECE)
+def _forward(net, ub, h0, out, v):
+    """Both MLPs on the minibatch ub (B x D): h0 = tanh of both first layers (one product), out = the actor
+    heads (mean | std pre-activation), v = the critic."""
+    B, H2 = h0.shape
+    H, A2 = H2 // 2, out.shape[1]
+    zero = h0.dtype.type(0.0)
+    _gemm(False, True, ub, net.in_W, h0)
+    for b in range(B):
+        for j in range(H2):
+            h0[b, j] = _tanh(h0[b, j] + net.in_b[j])
+    _gemm(False, True, h0[:, :H], net.actor_W, out)
+    for b in range(B):
+        acc = zero
+        for j in range(H):
+            acc += h0[b, H + j] * net.critic_W[j]
+        v[b] = acc + net.critic_b[0]
+        for k in range(A2):
+            out[b, k] += net.actor_b[k]
+
+
+@njit(**_PIECE)
+def _normalize_advantages(advb, B):
+    """Per-minibatch advantage normalisation (sample std + 1e-8, CleanRL), in place on advb[:B]."""
+    F = advb.dtype.type
+    m = 0.0
+    for b in range(B):
+        m += advb[b]
+    m /= B
+    if B >= 2:
+        var = 0.0
+        for b in range(B):
+            var += (advb[b] - m) ** 2
+        sd = math.sqrt(var / (B - 1)) + 1e-8
+        for b in range(B):
+            advb[b] = F((advb[b] - m) / sd)
+    else:
+        for b in range(B):
+            advb[b] = F(advb[b] - m)
+
+
+@njit(**_PIECE)
+def _loss_and_head_gradients(out, v, advb, idx, samples, c, gout, gv, stats):
+    """Clipped-PPO loss terms (eqs. 2-5) per sample, in float64: adds the minibatch means to stats and writes
+    dL/d(actor heads) to gout, dL/dV to gv."""
+    B, A = idx.shape[0], out.shape[1] // 2
+    F = out.dtype.type
+    zero = F(0.0)
+    cst = 0.5 * A * LOG_2PI
+    lo, hi = 1.0 - c.clip_coef, 1.0 + c.clip_coef
+    pg_sum = vl_sum = ent_sum = kl_sum = cf_sum = 0.0
+    for b in range(B):
+        i = idx[b]
+        logp = -cst
+        slog = 0.0
+        for k in range(A):
+            sp = out[b, A + k]
+            std = (sp if sp > 20.0 else math.log1p(math.exp(sp))) + c.min_std
+            z = (samples.a[i, k] - out[b, k]) / std
+            ls = math.log(std)
+            logp -= 0.5 * z * z + ls
+            slog += ls
+        logratio = logp - samples.logp[i]
+        ratio = math.exp(logratio)
+        a_ = advb[b]
+        pg1 = -a_ * ratio
+        pg2 = -a_ * min(max(ratio, lo), hi)
+        pg_sum += max(pg1, pg2)
+        ent_sum += slog
+        kl_sum += (ratio - 1.0) - logratio
+        if abs(ratio - 1.0) > c.clip_coef:
+            cf_sum += 1.0
+        g_logp = (-a_ if pg1 >= pg2 else 0.0) * ratio / B
+        for k in range(A):
+            sp = out[b, A + k]
+            std = (sp if sp > 20.0 else math.log1p(math.exp(sp))) + c.min_std
+            inv = 1.0 / std
+            z = (samples.a[i, k] - out[b, k]) * inv
+            gout[b, k] = F(g_logp * z * inv)
+            g_std = (g_logp * (z * z - 1.0) - c.ent_coef / B) * inv
+            gout[b, A + k] = F(g_std / (1.0 + math.exp(-sp)))  # softplus' = sigmoid
+        ret, v_old = samples.ret[i], samples.v[i]
+        err = v[b] - ret
+        if c.clip_vloss:
+            dv = v[b] - v_old
+            vc = v_old + min(max(dv, -c.vf_clip_coef), c.vf_clip_coef)
+            l1, l2 = err * err, (vc - ret) ** 2
+            vl_sum += 0.5 * max(l1, l2)
+            if l1 >= l2:
+                gv[b] = F(err * (c.vf_coef / B))
+            elif abs(dv) <= c.vf_clip_coef:  # clipped branch; the clamp passes the gradient
+                gv[b] = F((vc - ret) * (c.vf_coef / B))
+            else:
+                gv[b] = zero
+        else:
+            vl_sum += 0.5 * err * err
+            gv[b] = F(err * (c.vf_coef / B))
+    stats[0] += pg_sum / B
+    stats[1] += vl_sum / B
+    stats[2] += ent_sum / B + 0.5 * A * (1.0 + LOG_2PI)
+    stats[3] += kl_sum / B
+    stats[4] += cf_sum / B
+
+
+@njit(**_PIECE)
+def _backward(net, grad, ub, h0, gz, gout, gv):
+    """The gradient of every parameter from dL/d(heads) (gout) and dL/dV (gv), into grad."""
+    B, H2 = h0.shape
+    H, A2 = H2 // 2, gout.shape[1]
+    F = h0.dtype.type
+    one, zero = F(1.0), F(0.0)
+    _gemm(True, False, gout, h0[:, :H], grad.actor_W)  # actor head weights
+    for k in range(A2):
+        grad.actor_b[k] = zero
+    for j in range(H):
+        grad.critic_W[j] = zero
+    gcb = zero
+    for b in range(B):
+        for k in range(A2):
+            grad.actor_b[k] += gout[b, k]
+        for j in range(H):
+            grad.critic_W[j] += gv[b] * h0[b, H + j]
+        gcb += gv[b]
+    grad.critic_b[0] = gcb
+    _gemm(False, False, gout, net.actor_W, gz[:, :H])  # dL/dh (actor)
+    for b in range(B):
+        for j in range(H):
+            gz[b, H + j] = gv[b] * net.critic_W[j]  # dL/dh (critic)
+        for j in range(H2):
+            h = h0[b, j]
+            gz[b, j] *= one - h * h
+    _gemm(True, False, gz, ub, grad.in_W)  # first-layer weights of both nets
+    for j in range(H2):
+        grad.in_b[j] = zero
+    for b in range(B):
+        for j in range(H2):
+            grad.in_b[j] += gz[b, j]
+
+
+@njit(**_PIECE)
+def _clip_and_adam(params, grad, adam, max_grad_norm, t):
+    """Global gradient-norm clip (torch.nn.utils.clip_grad_norm_'s rule), then Adam step t (torch's fused CPU
+    arithmetic), in place on params and adam's moments."""
+    F = params.dtype.type
+    coef = F(1.0)
+    if max_grad_norm > 0:
+        sq = 0.0
+        for p in range(params.shape[0]):
+            sq += np.float64(grad[p]) * np.float64(grad[p])
+        clip = max_grad_norm / (math.sqrt(sq) + 1e-6)
+        if clip < 1.0:
+            coef = F(clip)
+    exp_avg, exp_avg_sq = adam.exp_avg, adam.exp_avg_sq
+    one_m_b1, one_m_b2, b2, eps = F(1.0 - adam.beta1), F(1.0 - adam.beta2), F(adam.beta2), F(adam.eps)
+    bc2s = F(math.sqrt(1.0 - adam.beta2 ** t))
+    step_size = F(adam.lr / (1.0 - adam.beta1 ** t))
+    for p in range(params.shape[0]):
+        g = grad[p] * coef
+        mp = exp_avg[p] + one_m_b1 * (g - exp_avg[p])
+        vp = exp_avg_sq[p] * b2 + one_m_b2 * g * g
+        exp_avg[p] = mp
+        exp_avg_sq[p] = vp
+        params[p] -= step_size * mp / (math.sqrt(vp) / bc2s + eps)
+
+
+# ------------------------------------------------------------------------------------------------
+# the Python side: torch optimizer -> kernel arguments
+# ------------------------------------------------------------------------------------------------
+def adam_state(optimizer: torch.optim.Adam, p: torch.Tensor) -> dict:
+    """The optimizer's state for ``p``, created as torch's Adam creates it on its first step if missing."""
+    st = optimizer.state[p]
+    if not st:
+        group = optimizer.param_groups[0]
+        if group.get("fused") or group.get("capturable"):
+            try:
+                from torch.optim.optimizer import _get_scalar_dtype
+                dtype = _get_scalar_dtype(is_fused=bool(group.get("fused")))
+            except (ImportError, TypeError):  # pragma: no cover
+                dtype = torch.float32
+            st["step"] = torch.zeros((), dtype=dtype, device=p.device)
+        else:
+            st["step"] = torch.tensor(0.0)
+        st["exp_avg"] = torch.zeros_like(p, memory_format=torch.preserve_format)
+        st["exp_avg_sq"] = torch.zeros_like(p, memory_format=torch.preserve_format)
+    return st
+
+
+def compiled_update(optimizer: torch.optim.Adam, samples: Samples, perms: np.ndarray, minibatch_size: int,
+                    coefs: LossCoefs, spec: NetSpec, max_grad_norm: float) -> tuple[np.ndarray, int]:
+    """All ``len(perms)`` epochs of minibatch steps (gradient, clip, Adam) in one numba call, in place on the
+    optimizer's parameter and state (so checkpoints hold them as for any torch optimizer).
+
+    The optimizer holds one flat parameter vector (layout of ``spec``, one hidden layer); ``perms[e]`` is the
+    sample order of epoch e.  Returns (sums of the per-minibatch stats [pg, v, entropy, kl, clipfrac] in float64,
+    number of minibatch steps).
+    """
+    if len(spec.hidden_sizes) != 1:
+        raise ValueError("the compiled update supports exactly one hidden layer")
+    if len(optimizer.param_groups) != 1 or len(optimizer.param_groups[0]["params"]) != 1:
+        raise ValueError("the compiled update needs an optimizer over one flat parameter vector")
+    group = optimizer.param_groups[0]
+    params = group["params"][0]
+    if params.numel() != spec.num_params or not params.is_contiguous():
+        raise ValueError(f"parameter vector has {params.numel()} elements; the network needs {spec.num_params}")
+    if group.get("weight_decay", 0) or group.get("amsgrad") or group.get("maximize"):
+        raise ValueError("the compiled update implements plain Adam only")
+    st = adam_state(optimizer, params)
+    flat = params.detach().numpy()
+    dtype = flat.dtype
+    samples = Samples(*(np.ascontiguousarray(x, dtype=dtype) for x in samples))
+    b1, b2 = group["betas"]
+    adam = Adam(st["exp_avg"].numpy(), st["exp_avg_sq"].numpy(), float(st["step"]), float(group["lr"]), float(b1),
+                float(b2), float(group["eps"]))
+    c = Coefs(float(coefs.clip_coef), float(coefs.ent_coef), float(coefs.vf_coef), bool(coefs.norm_adv),
+              bool(coefs.clip_vloss), float(coefs.vf_clip_coef), float(max_grad_norm), float(spec.min_std),
+              int(minibatch_size))
+    stats = np.zeros(5, np.float64)
+    n_mb = ppo_update(Net.of(flat, spec), Net.of(np.zeros_like(flat), spec), adam, samples,
+                      np.ascontiguousarray(perms, dtype=np.int64), c, stats)
+    st["step"] += n_mb
+    return stats, int(n_mb)

@@ -3,7 +3,7 @@
 Layout (H_k = hidden_sizes[k], D = obs dim, A = action dim)::
 
     a0.W (H0 x D), c0.W (H0 x D), a0.b, c0.b      first layers adjacent -> also viewed as one
-                                                  (2 H0 x D) matrix "in.W" / "in.b" (fused path)
+                                                  (2 H0 x D) matrix "in.W" / "in.b" (one product for both)
     actor:  a1.W, a1.b, ..., a_out.W (2A x H_last), a_out.b (2A)   rows 0..A-1 = mean head,
                                                                    rows A..2A-1 = std head
     critic: c1.W, c1.b, ..., c_out.W (1 x H_last), c_out.b (1)
@@ -16,14 +16,16 @@ Forward (x = normalised observation)::
     std = softplus(a_out.W[A:] h + a_out.b[A:]) + min_std   # "output activation: softplus"
     V   = c_out.W h_c + c_out.b       # critic output linear
 
-The flat layout lets the fused update do gradient clipping and Adam in a handful of tensor ops,
-and the rollout read the weights through zero-copy numpy views.
+The flat layout lets the compiled update (:mod:`exocrutch.ppo.fastupdate`) run gradient clipping and Adam as one
+loop over one vector, and the rollout read the weights through zero-copy numpy views.
 
-Three implementations of the same maths live here:
-  * :func:`np_forward`           numpy, used for acting during rollouts (low per-call overhead);
-  * :func:`ppo_loss_autograd`    PyTorch autograd reference (obviously-correct path);
-  * :func:`ppo_loss_and_grad`    hand-written forward+backward ("fused" path, ~2.5x less overhead).
-Tests check the fused gradients equal the autograd ones.
+The forward pass is written twice, for two reasons:
+  * :func:`np_forward`     numpy: acting during rollouts and inference (a few microseconds per call, no
+                           torch dispatch);
+  * :func:`torch_forward`  torch: the autograd loss :func:`ppo_loss_autograd` (the reference every faster path
+                           is tested against) and the ONNX export.
+The compiled update has its own fused forward and hand-written backward in numba; tests compare its parameters
+after a whole update with this autograd reference.
 """
 
 from __future__ import annotations
@@ -81,7 +83,7 @@ def views(flat: torch.Tensor, spec: NetSpec) -> dict[str, torch.Tensor]:
         i += n
     assert i == flat.numel(), (i, flat.numel())
     H0, D = spec.hidden_sizes[0], spec.obs_dim
-    out["in.W"] = flat[: 2 * H0 * D].view(2 * H0, D)
+    out["in.W"] = flat[: 2 * H0 * D].view(2 * H0, D)  # a0.W and c0.W stacked (both first layers in one product)
     out["in.b"] = flat[2 * H0 * D: 2 * H0 * D + 2 * H0]
     return out
 
@@ -149,27 +151,21 @@ def np_gaussian_logp(a: np.ndarray, mu: np.ndarray, std: np.ndarray) -> np.ndarr
 # --------------------------------------------------------------------------------------------
 # torch forward (autograd reference; also used by export)
 # --------------------------------------------------------------------------------------------
-def torch_forward(p: dict[str, torch.Tensor], u: torch.Tensor, spec: NetSpec):
-    L = len(spec.hidden_sizes)
+def torch_forward(p: dict[str, torch.Tensor], u: torch.Tensor, spec: NetSpec, critic: bool = True):
+    """u: preprocessed inputs (N x D) -> (mu, std, value or None); the actor's parameters suffice without critic."""
+    L, A = len(spec.hidden_sizes), spec.act_dim
     h = u
     for k in range(L):
         h = torch.tanh(F.linear(h, p[f"a{k}.W"], p[f"a{k}.b"]))
     out = F.linear(h, p["a_out.W"], p["a_out.b"])
-    A = spec.act_dim
     mu, std = out[:, :A], F.softplus(out[:, A:]) + spec.min_std
+    if not critic:
+        return mu, std, None
     h = u
     for k in range(L):
         h = torch.tanh(F.linear(h, p[f"c{k}.W"], p[f"c{k}.b"]))
     v = F.linear(h, p["c_out.W"], p["c_out.b"])[:, 0]
     return mu, std, v
-
-
-def torch_forward_actor(p: dict[str, torch.Tensor], x: torch.Tensor, spec: NetSpec) -> torch.Tensor:
-    """Deterministic actor: normalised observation x -> mean action (used for export)."""
-    h = preprocess_torch(x, spec)
-    for k in range(len(spec.hidden_sizes)):
-        h = torch.tanh(F.linear(h, p[f"a{k}.W"], p[f"a{k}.b"]))
-    return F.linear(h, p["a_out.W"][: spec.act_dim], p["a_out.b"][: spec.act_dim])
 
 
 @dataclass
@@ -214,103 +210,6 @@ def ppo_loss_autograd(p: dict[str, torch.Tensor], batch: dict[str, torch.Tensor]
         clipfrac = ((ratio - 1.0).abs() > c.clip_coef).float().mean()
     stats = torch.stack([pg_loss.detach(), v_loss.detach(), entropy.detach(), approx_kl, clipfrac])
     return loss, stats
-
-
-# --------------------------------------------------------------------------------------------
-# fused forward + hand-written backward
-# --------------------------------------------------------------------------------------------
-def grad_names(spec: NetSpec) -> list[str]:
-    """Order of the gradient pieces returned by :func:`ppo_loss_and_grad` (concatenated = flat layout)."""
-    return ["in.W", "in.b"] + [n for n, _ in spec.layout()[4:]]
-
-
-@torch.no_grad()
-def ppo_loss_and_grad(p: dict[str, torch.Tensor], batch: dict[str, torch.Tensor], c: LossCoefs,
-                      spec: NetSpec) -> tuple[torch.Tensor, torch.Tensor]:
-    """Same loss as :func:`ppo_loss_autograd`, gradient by hand.
-
-    Returns (flat gradient in the parameter layout, stats [pg_loss, v_loss, entropy, approx_kl, clipfrac]).
-    Written without in-place/out= tricks so that ``torch.compile`` can fuse it.
-    """
-    u, a = batch["u"], batch["a"]
-    B = u.shape[0]
-    A = spec.act_dim
-    L = len(spec.hidden_sizes)
-    H0 = spec.hidden_sizes[0]
-    g: dict[str, torch.Tensor] = {}
-
-    # ---- first layers of actor and critic in one matmul
-    h0 = torch.tanh(torch.addmm(p["in.b"], u, p["in.W"].t()))  # B x 2H0
-
-    # ---- actor forward
-    hs = [u, h0[:, :H0]]
-    for k in range(1, L):
-        hs.append(torch.tanh(torch.addmm(p[f"a{k}.b"], hs[-1], p[f"a{k}.W"].t())))
-    out = torch.addmm(p["a_out.b"], hs[-1], p["a_out.W"].t())
-    mu, spre = out[:, :A], out[:, A:]
-    std = F.softplus(spre) + spec.min_std
-    inv = 1.0 / std
-    z = (a - mu) * inv
-    log_std = torch.log(std)
-    logp = -0.5 * (z * z).sum(1) - log_std.sum(1) - 0.5 * A * LOG_2PI
-    logratio = logp - batch["logp"]
-    ratio = torch.exp(logratio)
-    adv = normalize_adv(batch["adv"]) if c.norm_adv else batch["adv"]
-    pg1 = -adv * ratio
-    pg2 = -adv * torch.clamp(ratio, 1 - c.clip_coef, 1 + c.clip_coef)
-    pg_loss = torch.maximum(pg1, pg2).mean()
-    entropy = log_std.sum(1).mean() + 0.5 * A * (1.0 + LOG_2PI)
-
-    # ---- actor backward: dL/dlogp, then through the Gaussian log-density and the heads
-    g_logp = (torch.where(pg1 >= pg2, -adv, torch.zeros_like(adv)) * ratio / B)[:, None]
-    g_mu = g_logp * z * inv  # dlogp/dmu = (a - mu)/std^2
-    g_std = (g_logp * (z * z - 1.0) - c.ent_coef / B) * inv  # dlogp/dstd = z^2/std - 1/std; entropy
-    g_spre = g_std * torch.sigmoid(spre)  # softplus' = sigmoid
-    g_ha = _backprop(p, g, "a", hs, torch.cat([g_mu, g_spre], 1), L)
-
-    # ---- critic forward / backward
-    hs = [u, h0[:, H0:]]
-    for k in range(1, L):
-        hs.append(torch.tanh(torch.addmm(p[f"c{k}.b"], hs[-1], p[f"c{k}.W"].t())))
-    v = torch.addmm(p["c_out.b"], hs[-1], p["c_out.W"].t())[:, 0]
-    err = v - batch["ret"]
-    if c.clip_vloss:
-        v_clipped = batch["v"] + torch.clamp(v - batch["v"], -c.vf_clip_coef, c.vf_clip_coef)
-        l1, l2 = err * err, (v_clipped - batch["ret"]) ** 2
-        v_loss = 0.5 * torch.maximum(l1, l2).mean()
-        # max() takes the unclipped branch, or the clipped one, whose gradient passes the clamp only inside
-        # [-vf_clip_coef, vf_clip_coef] (where v_clipped equals v up to rounding)
-        inside = (v - batch["v"]).abs() <= c.vf_clip_coef
-        g_v = torch.where(l1 >= l2, err, torch.where(inside, v_clipped - batch["ret"], torch.zeros_like(err))) \
-            * (c.vf_coef / B)
-    else:
-        v_loss = 0.5 * (err * err).mean()
-        g_v = err * (c.vf_coef / B)
-    g_hc = _backprop(p, g, "c", hs, g_v[:, None], L)
-
-    # ---- first layers backward (both nets at once)
-    gz = torch.cat([g_ha, g_hc], 1) * (1.0 - h0 * h0)
-    g["in.W"] = gz.t() @ u
-    g["in.b"] = gz.sum(0)
-    flat_grad = torch.cat([g[n].reshape(-1) for n in grad_names(spec)])
-
-    approx_kl = ((ratio - 1) - logratio).mean()
-    clipfrac = ((ratio - 1.0).abs() > c.clip_coef).float().mean()
-    return flat_grad, torch.stack([pg_loss, v_loss, entropy, approx_kl, clipfrac])
-
-
-def _backprop(p, g, net: str, hs: list[torch.Tensor], g_out: torch.Tensor, L: int) -> torch.Tensor:
-    """Backprop from the head down to (excluding) layer 0; returns dL/d(output of layer 0)."""
-    g[f"{net}_out.W"] = g_out.t() @ hs[-1]
-    g[f"{net}_out.b"] = g_out.sum(0)
-    gh = g_out @ p[f"{net}_out.W"]
-    for k in range(L - 1, 0, -1):
-        h = hs[k + 1]
-        gz = gh * (1.0 - h * h)
-        g[f"{net}{k}.W"] = gz.t() @ hs[k]
-        g[f"{net}{k}.b"] = gz.sum(0)
-        gh = gz @ p[f"{net}{k}.W"]
-    return gh
 
 
 @torch.no_grad()

@@ -8,7 +8,12 @@ import numpy as np
 
 
 class RunningMeanStd:
-    """Parallel-update running mean/variance (Chan et al.), float64, as in Baselines."""
+    """Parallel-update running mean/variance (Chan et al.), float64, as in Baselines.
+
+    Not Gymnasium's ``gymnasium.wrappers.utils.RunningMeanStd``: that one rounds the same formula in another
+    order (``delta * n / N`` here ``delta * (n / N)``), which changes every run's bits from the first iteration
+    (measured); switch when reference runs are regenerated anyway (a physics change).
+    """
 
     def __init__(self, shape: tuple[int, ...] = (), epsilon: float = 1e-4):
         self.mean = np.zeros(shape, np.float64)
@@ -56,12 +61,10 @@ class ObsNormalizer:
         self.rms.update(obs)
         self._refresh()
 
-    def __call__(self, obs: np.ndarray, update: bool = False) -> np.ndarray:
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, np.float64)
         if not self.enabled:
             return obs.astype(np.float32)
-        if update:
-            self.update(obs)
         out = (obs - self.rms.mean) * self._inv_std
         np.minimum(out, self.clip, out=out)
         np.maximum(out, -self.clip, out=out)

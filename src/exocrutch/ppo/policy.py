@@ -1,4 +1,7 @@
-"""Saved policy file (policy.pt): network weights + observation-normalisation statistics."""
+"""Saved policy file (policy.pt): network weights + observation-normalisation statistics + action bounds.
+
+The file is tensors and JSON only (:mod:`exocrutch.ppo.files`): loading one runs no code from it.
+"""
 
 from __future__ import annotations
 
@@ -9,38 +12,21 @@ import numpy as np
 import torch
 
 from .config import CheckpointError
+from .files import POLICY_FORMAT, load_tree, save_tree
 from .networks import NetSpec, np_forward, preprocess_np, views
 from .normalize import ObsNormalizer
 
-POLICY_FORMAT = "exocrutch-ppo-policy"
-CHECKPOINT_FORMAT = "exocrutch-ppo-checkpoint"
-FORMAT_VERSION = 1
-
-
-def safe_load(path: Path, expected_format: str) -> dict[str, Any]:
-    """torch.load our own file and check its format tag; one-line CheckpointError otherwise."""
-    path = Path(path)
-    if not path.is_file():
-        raise CheckpointError(f"file not found: {path}")
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as e:  # noqa: BLE001 - any unpickling failure means a corrupt file
-        raise CheckpointError(f"{path} is corrupt or not a torch file ({type(e).__name__})") from None
-    if not isinstance(data, dict) or data.get("format") != expected_format:
-        raise CheckpointError(f"{path} is not an {expected_format} file")
-    if data.get("version") != FORMAT_VERSION:
-        raise CheckpointError(f"{path} has format version {data.get('version')!r}, expected {FORMAT_VERSION}")
-    return data
+POLICY_FILE = "policy.pt"  # in a run folder (the name predates the format; the content is safetensors)
 
 
 class Policy:
     """Inference wrapper: ``act(obs)`` normalises ``obs`` with the saved statistics, runs the actor and
     returns the action clipped to the action-space bounds (what the env received in training)."""
 
-    def __init__(self, spec: NetSpec, params: torch.Tensor, obs_norm: dict, action_low: np.ndarray,
+    def __init__(self, spec: NetSpec, params: torch.Tensor | np.ndarray, obs_norm: dict, action_low: np.ndarray,
                  action_high: np.ndarray, meta: dict | None = None):
         self.spec = spec
-        self.params = params.detach().to(torch.float32).clone().contiguous()
+        self.params = torch.as_tensor(params).detach().to(torch.float32).clone().contiguous()
         self._np = {k: v.numpy() for k, v in views(self.params, spec).items()}
         self.normalizer = ObsNormalizer((spec.obs_dim,))
         self.normalizer.load_state_dict(obs_norm)
@@ -74,30 +60,28 @@ class Policy:
 
     # ---------------------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
-        return {"format": POLICY_FORMAT, "version": FORMAT_VERSION, "net_spec": self.spec.to_dict(),
-                "params": self.params.clone(), "obs_norm": self.normalizer.state_dict(),
-                "action_low": self.action_low.copy(), "action_high": self.action_high.copy(),
-                "meta": dict(self.meta)}
+        return {"net_spec": self.spec.to_dict(), "params": self.params.clone(),
+                "obs_norm": self.normalizer.state_dict(), "action_low": self.action_low.copy(),
+                "action_high": self.action_high.copy(), "meta": dict(self.meta)}
 
-    def save(self, path: Path) -> Path:
-        path = Path(path)
-        tmp = path.with_name(path.name + ".tmp")
-        torch.save(self.to_dict(), tmp)
-        tmp.replace(path)
-        return path
+    def save(self, path: str | Path) -> Path:
+        return save_tree(path, POLICY_FORMAT, self.to_dict())
 
 
 def load_policy(path: str | Path) -> Policy:
-    """Load ``policy.pt`` (or a run folder containing one)."""
+    """Load ``policy.pt`` (or a run folder containing one); a one-line CheckpointError if it cannot be."""
     path = Path(path)
     if path.is_dir():
-        path = path / "policy.pt"
-    d = safe_load(path, POLICY_FORMAT)
+        path = path / POLICY_FILE
+    d = load_tree(path, POLICY_FORMAT)
     try:
         spec = NetSpec.from_dict(d["net_spec"])
-        if d["params"].numel() != spec.num_params:
-            raise CheckpointError(f"{path}: parameter count {d['params'].numel()} does not match its network "
-                                  f"spec ({spec.num_params})")
-        return Policy(spec, d["params"], d["obs_norm"], d["action_low"], d["action_high"], d.get("meta"))
-    except (KeyError, TypeError, AttributeError) as e:
-        raise CheckpointError(f"{path} is missing or has malformed entry {e}") from None
+        params = np.asarray(d["params"])
+        if params.shape != (spec.num_params,):
+            raise CheckpointError(f"{path}: parameter shape {params.shape} does not match its network spec "
+                                  f"({spec.num_params},)")
+        return Policy(spec, params, d["obs_norm"], d["action_low"], d["action_high"], d.get("meta"))
+    except CheckpointError:
+        raise
+    except (KeyError, TypeError, ValueError, AttributeError) as e:
+        raise CheckpointError(f"{path} is missing or has a malformed entry ({type(e).__name__}: {e})") from None

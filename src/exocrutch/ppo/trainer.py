@@ -1,53 +1,53 @@
-"""PPO trainer (CleanRL ppo_continuous_action.py style, read top to bottom).
+"""PPO training loop (paper §II-D; CleanRL ppo_continuous_action.py's shape, SB3's split).
 
-One *iteration* = collect ``num_envs * num_steps`` transitions with the current policy, then
-``update_epochs`` passes of minibatch (``minibatch_size``) clipped-PPO updates.  The paper's
-"8000 iterations" count these.
+One *iteration* = :meth:`RolloutCollector.collect` (``num_envs * num_steps`` transitions with the current
+policy, then GAE) and :meth:`Learner.update` (``update_epochs`` passes of ``minibatch_size`` clipped-PPO steps).
+The paper's "8000 iterations" count these.  :class:`RunLog` writes everything a run logs.
 
 Exact resume: environments cannot in general be serialised, so at every checkpoint iteration
-(``iteration % checkpoint_every == 0``) -- in uninterrupted and resumed runs alike -- all envs are
-reset with a seed derived from (seed, iteration) *after* that iteration's update.  The rollout
-already ended there with a V(s_T) bootstrap, so this is just a time-limit truncation of the running
-episodes (not counted in the episode statistics).  A checkpoint therefore only needs the learner
-state (weights, Adam, normalisers, RNGs); resuming re-creates the envs and resets them with the
-same seed, which makes a resumed run bit-identical to an uninterrupted one.
+(``iteration % checkpoint_every == 0``, and the last iteration of a run) -- in uninterrupted and resumed runs
+alike -- all envs are reset with a seed derived from (seed, iteration) *after* that iteration's update.  The
+rollout already ended there with a V(s_T) bootstrap, so this is just a time-limit truncation of the running
+episodes (not counted in the episode statistics).  A checkpoint therefore only needs the learner's state
+(:meth:`Learner.state_dict`); resuming re-creates the envs and resets them with the same seed, which makes a
+resumed run bit-identical to an uninterrupted one.  A finished run extended with a larger ``total_iterations``
+equals one uninterrupted run when its length was a multiple of ``checkpoint_every``; otherwise the longer run
+has one more such truncation, at the old end.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import importlib
+import io
 import json
-import os
-import random
 import subprocess
 import time
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 import gymnasium as gym
 import numpy as np
 import torch
 
 from .config import CheckpointError, ConfigError, PPOConfig
-from .networks import (LossCoefs, NetSpec, clip_grad_norm_, init_params, np_forward, np_gaussian_logp,
-                       ppo_loss_and_grad, ppo_loss_autograd, preprocess_np, views)
-from .normalize import ObsNormalizer, RewardScaler
-from .policy import CHECKPOINT_FORMAT, FORMAT_VERSION, Policy, safe_load
-from .threads import limit_threads
-
-SAME_STEP = gym.vector.AutoresetMode.SAME_STEP
-NEXT_STEP = gym.vector.AutoresetMode.NEXT_STEP
+from .files import CHECKPOINT_FORMAT, atomic_write, load_tree, save_tree
+from .learner import Learner
+from .networks import NetSpec
+from .policy import POLICY_FILE
+from .rollout import NEXT_STEP, SAME_STEP, RolloutCollector
 
 #: progress.csv columns that depend on wall-clock time (excluded from reproducibility checks)
 TIMING_COLUMNS = ("time_s", "sps", "sim_s", "policy_s", "update_s")
-BASE_COLUMNS = ("iteration", "env_steps", "episodes", "ep_return_mean", "ep_length_mean")
-LOSS_COLUMNS = ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_frac", "ent_coef",
-                "learning_rate", "explained_variance")
 
 EnvFn = Callable[[PPOConfig], gym.vector.VectorEnv]
 Callback = Callable[[int, dict], Any]
+
+
+class TrainingInterrupted(KeyboardInterrupt):
+    """Ctrl-C during training; the message says where it stopped and how to continue."""
 
 
 # ==============================================================================================
@@ -55,7 +55,8 @@ Callback = Callable[[int, dict], Any]
 # ==============================================================================================
 def make_vec_env(cfg: PPOConfig) -> gym.vector.VectorEnv:
     """Default vector env: ``cfg.vec_env_fn`` ("module:function", called with cfg) if set, else
-    ``gymnasium.make_vec(env_id, num_envs, "sync")`` with same-step autoreset."""
+    ``gymnasium.make_vec(env_id, num_envs, "sync")`` with same-step autoreset.  (Which names a config read from
+    a file may use is decided before: :func:`exocrutch.ppo.config.check_trusted`.)"""
     if cfg.vec_env_fn:
         mod, _, attr = cfg.vec_env_fn.partition(":")
         try:
@@ -75,48 +76,40 @@ def env_reset_seed(seed: int, iteration: int) -> int:
     return int(np.random.SeedSequence([seed, iteration]).generate_state(1)[0] & 0x7FFFFFFF)
 
 
-def entropy_coef(cfg: PPOConfig, iterations_done: int) -> float:
-    """Table II: c2 starts at ent_coef and is multiplied by ent_coef_decay after every iteration."""
-    return cfg.ent_coef * cfg.ent_coef_decay**iterations_done
+@contextlib.contextmanager
+def limit_threads(torch_threads: int = 1, blas_threads: int = 1) -> Iterator[None]:
+    """torch and numpy's OpenBLAS at these thread counts while training: on small machines OpenBLAS workers
+    busy-wait and fight with the simulator (measured on 2 cores: half the throughput)."""
+    from threadpoolctl import threadpool_limits
+
+    previous = torch.get_num_threads()
+    torch.set_num_threads(torch_threads)
+    try:
+        with threadpool_limits(limits=blas_threads, user_api="blas"):
+            yield
+    finally:
+        torch.set_num_threads(previous)
 
 
-def learning_rate(cfg: PPOConfig, iterations_done: int) -> float:
-    if not cfg.anneal_lr:
-        return cfg.learning_rate
-    return cfg.learning_rate * (1.0 - iterations_done / max(cfg.total_iterations, 1))
-
-
-# ==============================================================================================
-# GAE (with termination / truncation distinction)
-# ==============================================================================================
-def compute_gae(rewards: np.ndarray, values: np.ndarray, dones: np.ndarray, boot_values: np.ndarray,
-                last_values: np.ndarray, gamma: float, lam: float) -> tuple[np.ndarray, np.ndarray]:
-    """Generalised advantage estimation over a (T, N) rollout.
-
-    ``dones[t]`` marks that the episode ended at step t (terminated or truncated); the next value
-    is then ``boot_values[t]`` -- 0 for a termination, V(final_obs) for a time-limit truncation --
-    and the GAE recursion is cut.  Otherwise the next value is ``values[t+1]`` (``last_values``
-    after the last step).  Returns (advantages, returns = advantages + values).
-    """
-    T = rewards.shape[0]
-    adv = np.zeros(rewards.shape, np.float64)
-    last = np.zeros(rewards.shape[1:], np.float64)
-    for t in range(T - 1, -1, -1):
-        next_v = last_values if t == T - 1 else values[t + 1]
-        next_v = np.where(dones[t], boot_values[t], next_v)
-        delta = rewards[t] + gamma * next_v - values[t]
-        last = delta + gamma * lam * (1.0 - dones[t]) * last
-        adv[t] = last
-    return adv, adv + values
-
-
-def explained_variance(y_pred: np.ndarray, y: np.ndarray) -> float:
-    var_y = np.var(y)
-    return float("nan") if var_y == 0 else float(1.0 - np.var(y - y_pred) / var_y)
+def _check_spaces(envs: gym.vector.VectorEnv, cfg: PPOConfig) -> tuple[gym.vector.AutoresetMode, NetSpec]:
+    obs_space, act_space = envs.single_observation_space, envs.single_action_space
+    if not (isinstance(obs_space, gym.spaces.Box) and len(obs_space.shape) == 1):
+        raise ConfigError(f"observation space must be a 1-D Box, got {obs_space}")
+    if not (isinstance(act_space, gym.spaces.Box) and len(act_space.shape) == 1):
+        raise ConfigError(f"action space must be a 1-D Box, got {act_space}")
+    if envs.num_envs != cfg.num_envs:
+        raise ConfigError(f"env factory returned {envs.num_envs} envs but num_envs={cfg.num_envs}")
+    autoreset = envs.metadata.get("autoreset_mode", NEXT_STEP)
+    autoreset = gym.vector.AutoresetMode(autoreset) if isinstance(autoreset, str) else autoreset
+    if autoreset not in (SAME_STEP, NEXT_STEP):
+        raise ConfigError(f"vector env autoreset_mode {autoreset} not supported (use SAME_STEP or NEXT_STEP)")
+    spec = NetSpec(obs_space.shape[0], act_space.shape[0], tuple(cfg.hidden_sizes), cfg.input_activation,
+                   cfg.min_std)
+    return autoreset, spec
 
 
 # ==============================================================================================
-# run folder helpers
+# run folder: logs and checkpoints
 # ==============================================================================================
 def _git_commit() -> str | None:
     try:
@@ -144,16 +137,14 @@ class CsvLog:
             return list(csv.DictReader(f))
 
     def truncate(self, max_iteration: int) -> None:
-        rows = [r for r in self.read() if int(r["iteration"]) <= max_iteration]
-        self._rewrite(rows)
+        self._rewrite([r for r in self.read() if int(r["iteration"]) <= max_iteration])
 
     def _rewrite(self, rows: list[dict]) -> None:
-        tmp = self.path.with_name(self.path.name + ".tmp")
-        with tmp.open("w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=self.columns, restval="nan")
-            w.writeheader()
-            w.writerows(rows)
-        tmp.replace(self.path)
+        text = io.StringIO(newline="")
+        w = csv.DictWriter(text, fieldnames=self.columns, restval="nan")
+        w.writeheader()
+        w.writerows(rows)
+        atomic_write(self.path, text.getvalue())
 
     def append(self, row: dict) -> None:
         new = [k for k in row if k not in self.columns]
@@ -166,8 +157,125 @@ class CsvLog:
             csv.DictWriter(f, fieldnames=self.columns, restval="nan").writerow(row)
 
 
-def _checkpoint_paths(run_dir: Path) -> list[Path]:
-    return sorted((run_dir / "checkpoints").glob("ckpt_*.pt"))
+class RunLog:
+    """Everything a run logs: config.yaml, meta.json, progress.csv (truncated to the checkpoint on resume),
+    TensorBoard and the progress bar."""
+
+    def __init__(self, run_dir: Path, cfg: PPOConfig, autoreset: gym.vector.AutoresetMode,
+                 start_iteration: int, resumed: bool):
+        run_dir.mkdir(parents=True, exist_ok=True)
+        (run_dir / "checkpoints").mkdir(exist_ok=True)
+        cfg.to_yaml(run_dir / "config.yaml")
+        meta_path = run_dir / "meta.json"
+        now = datetime.now(timezone.utc).isoformat()
+        if not resumed:
+            from .. import __version__
+            meta = {"exocrutch_version": __version__, "git_commit": _git_commit(), "seed": cfg.seed,
+                    "start_time": now, "env_id": cfg.env_id, "torch_version": torch.__version__,
+                    "gymnasium_version": gym.__version__, "autoreset_mode": str(autoreset.value), "resumes": []}
+        else:
+            meta = json.loads(meta_path.read_text()) if meta_path.exists() else {"resumes": []}
+            meta.setdefault("resumes", []).append({"time": now, "from_iteration": start_iteration})
+        atomic_write(meta_path, json.dumps(meta, indent=2))
+        self.csv = CsvLog(run_dir / "progress.csv")
+        if resumed:
+            self.csv.truncate(start_iteration)
+        self.writer = None
+        if cfg.tensorboard:
+            from torch.utils.tensorboard import SummaryWriter
+            self.writer = SummaryWriter(str(run_dir / "tb"), purge_step=start_iteration + 1 if resumed else None)
+        self.bar = None
+        if cfg.progress_bar:
+            from tqdm.auto import tqdm
+            self.bar = tqdm(total=cfg.total_iterations, initial=start_iteration, unit="it", dynamic_ncols=True)
+
+    def write(self, row: dict[str, Any]) -> None:
+        self.csv.append(row)
+        if self.writer is not None:
+            for k, val in row.items():
+                if k != "iteration":
+                    self.writer.add_scalar(f"train/{k}", val, row["iteration"])
+        if self.bar is not None:
+            self.bar.update(1)
+            self.bar.set_postfix(ret=f"{row['ep_return_mean']:.1f}", sps=f"{row['sps']:.0f}", refresh=False)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+        if self.writer is not None:
+            self.writer.close()
+
+
+def checkpoint_paths(run_dir: Path) -> list[Path]:
+    return sorted((Path(run_dir) / "checkpoints").glob("ckpt_*.pt"))
+
+
+def checkpoint_tree(iteration: int, env_steps: int, config: dict, net_spec: dict, episode_keys: list[str],
+                    learner_state: dict) -> dict:
+    """What a checkpoint file holds (also built by legacy.py from a version-1 file)."""
+    seed = int(config["seed"])
+    return {"iteration": int(iteration), "env_steps": int(env_steps), "config": config, "net_spec": net_spec,
+            "episode_keys": list(episode_keys),
+            "env_reset_seed": env_reset_seed(seed, int(iteration)),  # envs are reset with this on resume
+            "learner": learner_state}
+
+
+def _save_checkpoint(run_dir: Path, cfg: PPOConfig, iteration: int, env_steps: int, learner: Learner,
+                     collector: RolloutCollector) -> Path:
+    tree = checkpoint_tree(iteration, env_steps, cfg.to_dict(), learner.spec.to_dict(), collector.episodes.keys,
+                           learner.state_dict())
+    path = save_tree(run_dir / "checkpoints" / f"ckpt_{iteration:08d}.pt", CHECKPOINT_FORMAT, tree)
+    for old in checkpoint_paths(run_dir)[:-cfg.keep_checkpoints]:
+        old.unlink()
+    return path
+
+
+def _read_resume_checkpoint(cfg: PPOConfig, run_dir: Path) -> dict:
+    """The last checkpoint of ``run_dir``, after checking that ``cfg`` may continue it; touches nothing."""
+    saved_cfg_path = run_dir / "config.yaml"
+    if not saved_cfg_path.is_file():
+        raise CheckpointError(f"cannot resume: {saved_cfg_path} not found")
+    try:
+        saved = PPOConfig.from_yaml(saved_cfg_path)
+    except ConfigError as e:
+        raise CheckpointError(f"cannot resume: saved {saved_cfg_path} is invalid ({e})") from None
+    diff = saved.resume_diff(cfg)
+    if diff:
+        a, b = saved.to_dict(), cfg.to_dict()
+        parts = [f"{k} (saved {a[k]!r}, given {b[k]!r})" if k in a else k for k in diff]
+        raise ConfigError(f"cannot resume {run_dir}: config differs from the saved run in {'; '.join(parts)}")
+    paths = checkpoint_paths(run_dir)
+    if not paths:
+        raise CheckpointError(f"cannot resume: no checkpoint in {run_dir / 'checkpoints'}")
+    ckpt = load_tree(paths[-1], CHECKPOINT_FORMAT)
+    try:
+        ck_cfg = PPOConfig.from_dict(ckpt["config"])
+        ck_it = int(ckpt["iteration"])
+    except (KeyError, TypeError, ValueError) as e:
+        raise CheckpointError(f"{paths[-1]} is malformed ({type(e).__name__}: {e})") from None
+    if ck_cfg.resume_diff(cfg):
+        raise CheckpointError(f"{paths[-1]} was written with a different config "
+                              f"({', '.join(ck_cfg.resume_diff(cfg))})")
+    if ck_it > cfg.total_iterations:
+        raise ConfigError(f"cannot resume: checkpoint is at iteration {ck_it} > total_iterations="
+                          f"{cfg.total_iterations}")
+    ckpt["path"] = paths[-1]
+    return ckpt
+
+
+def _restore(ckpt: dict, spec: NetSpec, learner: Learner) -> tuple[int, int, list[str]]:
+    """Load a checkpoint into the learner; returns (iteration, env_steps, episode columns)."""
+    try:
+        if NetSpec.from_dict(ckpt["net_spec"]) != spec:
+            raise CheckpointError(f"{ckpt['path']}: network {ckpt['net_spec']} does not match the env "
+                                  f"(obs_dim={spec.obs_dim}, act_dim={spec.act_dim})")
+        learner.load_state_dict(ckpt["learner"])
+        return int(ckpt["iteration"]), int(ckpt["env_steps"]), [str(k) for k in ckpt["episode_keys"]]
+    except CheckpointError:
+        raise
+    except (KeyError, TypeError, ValueError, RuntimeError) as e:
+        raise CheckpointError(f"{ckpt['path']} is malformed ({type(e).__name__}: {str(e).splitlines()[0]})") \
+            from None
 
 
 # ==============================================================================================
@@ -177,54 +285,22 @@ def train(cfg: PPOConfig, run_dir: str | Path, *, resume: bool = False, env_fn: 
           callback: Callback | None = None) -> Path:
     """Train PPO; returns the path of the final ``policy.pt`` in ``run_dir``.
 
-    ``env_fn(cfg) -> gymnasium.vector.VectorEnv`` overrides :func:`make_vec_env`.
-    ``callback(iteration, row)`` is called after each iteration (after its checkpoint); returning
-    ``False`` stops training early (the final policy is still written); exceptions propagate.
+    ``resume``: continue ``run_dir`` from its last checkpoint (``cfg`` may differ from the saved config only in
+    ``PPOConfig.RESUME_MUTABLE``, e.g. a larger ``total_iterations``).  ``env_fn(cfg) ->
+    gymnasium.vector.VectorEnv`` overrides :func:`make_vec_env`.  ``callback(iteration, row)`` is called after
+    each iteration (after its checkpoint); returning ``False`` stops training early (the final checkpoint and
+    policy are still written); exceptions propagate.  Ctrl-C raises :class:`TrainingInterrupted`.
     """
     if not isinstance(cfg, PPOConfig):
         raise ConfigError(f"cfg must be a PPOConfig, got {type(cfg).__name__}")
     cfg.validate()
     run_dir = Path(run_dir)
-    env_fn = env_fn or make_vec_env
-
-    # ---------------------------------------------------------------- resume: validate first,
-    # touch nothing in run_dir until every check has passed
-    ckpt: dict | None = None
-    if resume:
-        saved_cfg_path = run_dir / "config.yaml"
-        if not saved_cfg_path.is_file():
-            raise CheckpointError(f"cannot resume: {saved_cfg_path} not found")
-        try:
-            saved = PPOConfig.from_yaml(saved_cfg_path)
-        except ConfigError as e:
-            raise CheckpointError(f"cannot resume: saved {saved_cfg_path} is invalid ({e})") from None
-        diff = saved.resume_diff(cfg)
-        if diff:
-            a, b = saved.to_dict(), cfg.to_dict()
-            parts = [f"{k} (saved {a[k]!r}, given {b[k]!r})" if k in a else k for k in diff]
-            raise ConfigError(f"cannot resume {run_dir}: config differs from the saved run in "
-                              f"{'; '.join(parts)}")
-        ckpts = _checkpoint_paths(run_dir)
-        if not ckpts:
-            raise CheckpointError(f"cannot resume: no checkpoint in {run_dir / 'checkpoints'}")
-        ckpt = safe_load(ckpts[-1], CHECKPOINT_FORMAT)
-        try:
-            ck_cfg = PPOConfig.from_dict(ckpt["config"])
-            ck_it = int(ckpt["iteration"])
-        except (KeyError, TypeError, ValueError) as e:
-            raise CheckpointError(f"{ckpts[-1]} is malformed ({type(e).__name__}: {e})") from None
-        if ck_cfg.resume_diff(cfg):
-            raise CheckpointError(f"{ckpts[-1]} was written with a different config "
-                                  f"({', '.join(ck_cfg.resume_diff(cfg))})")
-        if ck_it > cfg.total_iterations:
-            raise ConfigError(f"cannot resume: checkpoint is at iteration {ck_it} > "
-                              f"total_iterations={cfg.total_iterations}")
-    elif run_dir.exists() and any(run_dir.iterdir()):
-        raise ConfigError(f"run dir {run_dir} already exists and is not empty; pass resume=True to "
-                          f"continue it or choose a new directory")
-
+    ckpt = _read_resume_checkpoint(cfg, run_dir) if resume else None  # touches nothing in run_dir
+    if not resume and run_dir.exists() and any(run_dir.iterdir()):
+        raise ConfigError(f"run dir {run_dir} already exists and is not empty; continue it with "
+                          f"`exocrutch train --resume {run_dir}` (train(..., resume=True)) or choose a new directory")
     with limit_threads(cfg.torch_threads, 1):
-        envs = env_fn(cfg)
+        envs = (env_fn or make_vec_env)(cfg)
         try:
             return _train(cfg, run_dir, envs, ckpt, callback)
         finally:
@@ -233,362 +309,48 @@ def train(cfg: PPOConfig, run_dir: str | Path, *, resume: bool = False, env_fn: 
 
 def _train(cfg: PPOConfig, run_dir: Path, envs: gym.vector.VectorEnv, ckpt: dict | None,
            callback: Callback | None) -> Path:
-    # ---------------------------------------------------------------- spaces
-    obs_space, act_space = envs.single_observation_space, envs.single_action_space
-    if not (isinstance(obs_space, gym.spaces.Box) and len(obs_space.shape) == 1):
-        raise ConfigError(f"observation space must be a 1-D Box, got {obs_space}")
-    if not (isinstance(act_space, gym.spaces.Box) and len(act_space.shape) == 1):
-        raise ConfigError(f"action space must be a 1-D Box, got {act_space}")
-    N = envs.num_envs
-    if N != cfg.num_envs:
-        raise ConfigError(f"env factory returned {N} envs but num_envs={cfg.num_envs}")
-    autoreset = envs.metadata.get("autoreset_mode", NEXT_STEP)
-    autoreset = gym.vector.AutoresetMode(autoreset) if isinstance(autoreset, str) else autoreset
-    if autoreset not in (SAME_STEP, NEXT_STEP):
-        raise ConfigError(f"vector env autoreset_mode {autoreset} not supported (use SAME_STEP or NEXT_STEP)")
-    D, A, T = obs_space.shape[0], act_space.shape[0], cfg.num_steps
-    spec = NetSpec(D, A, tuple(cfg.hidden_sizes), cfg.input_activation, cfg.min_std)
-    act_low = np.asarray(act_space.low, np.float32)
-    act_high = np.asarray(act_space.high, np.float32)
+    autoreset, spec = _check_spaces(envs, cfg)
+    learner = Learner(cfg, spec, envs.num_envs)
+    start, env_steps, episode_keys = _restore(ckpt, spec, learner) if ckpt is not None else (0, 0, [])
+    collector = RolloutCollector(envs, autoreset, cfg.num_steps, cfg.log_episode_means, episode_keys)
+    log = RunLog(run_dir, cfg, autoreset, start, resumed=ckpt is not None)  # run_dir is written from here on
 
-    # ---------------------------------------------------------------- learner state
-    gen = torch.Generator().manual_seed(cfg.seed)
-    flat = torch.nn.Parameter(init_params(spec, cfg.init_std, gen))
-    flat.grad = torch.zeros_like(flat)
-    P = views(flat.data, spec)  # parameter views (torch)
-    P_np = {k: v.numpy() for k, v in P.items()}  # zero-copy numpy views for acting
-    optimizer = torch.optim.Adam([flat], lr=cfg.learning_rate, eps=cfg.adam_eps, fused=True)
-    obs_norm = ObsNormalizer((D,), cfg.norm_obs, cfg.clip_obs)
-    rew_scale = RewardScaler(N, cfg.gamma, cfg.norm_reward, cfg.clip_reward)
-    rng = np.random.default_rng(np.random.SeedSequence(cfg.seed))  # action noise + minibatch order
-    random.seed(cfg.seed)
-    np.random.seed(cfg.seed % 2**32)
-    torch.manual_seed(cfg.seed)
-    start_it, global_step, reward_terms = 0, 0, []
+    def reset_envs(iteration: int) -> None:
+        collector.reset(env_reset_seed(cfg.seed, iteration))
+        learner.reward_scaler.reset()
 
-    if ckpt is not None:
-        try:
-            if NetSpec.from_dict(ckpt["net_spec"]) != spec:
-                raise CheckpointError(f"checkpoint network {ckpt['net_spec']} does not match the env "
-                                      f"(obs_dim={D}, act_dim={A})")
-            flat.data.copy_(ckpt["params"])
-            optimizer.load_state_dict(ckpt["optimizer"])
-            obs_norm.load_state_dict(ckpt["obs_norm"])
-            rew_scale.load_state_dict(ckpt["reward_scaler"])
-            rng.bit_generator.state = ckpt["rng"]["trainer"]
-            np.random.set_state(ckpt["rng"]["numpy"])
-            torch.set_rng_state(ckpt["rng"]["torch"])
-            random.setstate(ckpt["rng"]["python"])
-            start_it, global_step = int(ckpt["iteration"]), int(ckpt["global_step"])
-            reward_terms = list(ckpt["reward_terms"])
-        except CheckpointError:
-            raise
-        except (KeyError, TypeError, ValueError, RuntimeError) as e:
-            raise CheckpointError(f"checkpoint is malformed ({type(e).__name__}: {str(e).splitlines()[0]})") \
-                from None
+    def checkpoint(iteration: int) -> None:  # the deterministic reset, then the learner's state (module docstring)
+        reset_envs(iteration)
+        _save_checkpoint(run_dir, cfg, iteration, env_steps, learner, collector)
 
-    # ---------------------------------------------------------------- run folder (now safe to write)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "checkpoints").mkdir(exist_ok=True)
-    cfg.to_yaml(run_dir / "config.yaml")
-    meta_path = run_dir / "meta.json"
-    now = datetime.now(timezone.utc).isoformat()
-    if ckpt is None:
-        from .. import __version__
-        meta = {"exocrutch_version": __version__, "git_commit": _git_commit(), "seed": cfg.seed,
-                "start_time": now, "env_id": cfg.env_id, "torch_version": torch.__version__,
-                "gymnasium_version": gym.__version__, "autoreset_mode": str(autoreset.value), "resumes": []}
-    else:
-        meta = json.loads(meta_path.read_text()) if meta_path.exists() else {"resumes": []}
-        meta.setdefault("resumes", []).append({"time": now, "from_iteration": start_it})
-    meta_path.write_text(json.dumps(meta, indent=2))
-    log = CsvLog(run_dir / "progress.csv")
-    if ckpt is not None:
-        log.truncate(start_it)
-    writer = None
-    if cfg.tensorboard:
-        from torch.utils.tensorboard import SummaryWriter
-        writer = SummaryWriter(str(run_dir / "tb"), purge_step=start_it + 1 if ckpt is not None else None)
-
-    # ---------------------------------------------------------------- rollout storage
-    buf_u = np.zeros((T, N, D), np.float32)
-    buf_a = np.zeros((T, N, A), np.float32)
-    buf_logp = np.zeros((T, N), np.float32)
-    buf_v = np.zeros((T, N), np.float32)
-    buf_r = np.zeros((T, N), np.float64)
-    buf_done = np.zeros((T, N), bool)
-    buf_boot = np.zeros((T, N), np.float32)
-    buf_valid = np.zeros((T, N), bool)
-
-    coefs = LossCoefs(cfg.clip_coef, entropy_coef(cfg, start_it), cfg.vf_coef, cfg.norm_adv, cfg.clip_vloss,
-                      cfg.vf_clip_coef)
-    loss_fn = _autograd_step if cfg.update_impl == "autograd" else _fused_step
-    compiled_update = cfg.update_impl == "fused" and len(cfg.hidden_sizes) == 1
-
-    def reset_envs(iteration: int):
-        obs, _ = envs.reset(seed=env_reset_seed(cfg.seed, iteration))
-        rew_scale.reset()
-        return np.asarray(obs), np.zeros(N, bool)
-
-    def value_of(obs: np.ndarray) -> np.ndarray:
-        return np_forward(P_np, preprocess_np(obs_norm(obs), spec), spec)[2]
-
-    no_pending = np.zeros(N, bool)
-    next_obs, pending = reset_envs(start_it)  # pending: NEXT_STEP env whose next step is a reset
-    ep_ret, ep_len = np.zeros(N), np.zeros(N, np.int64)
-    ep_terms = {k: np.zeros(N) for k in reward_terms}
-
-    mean_keys = set(cfg.log_episode_means)  # logged as per-episode means; reward_* as per-episode sums
-
-    def add_terms(info: dict, rows: np.ndarray) -> None:
-        for k in [k for k in info if k[:7] == "reward_" or k in mean_keys]:
-            mask = info.get("_" + k)
-            if k not in ep_terms:
-                ep_terms[k] = np.zeros(N)
-                reward_terms.append(k)
-            np.add(ep_terms[k], info[k], out=ep_terms[k], where=rows if mask is None else rows & mask)
-
-    pbar = None
-    if cfg.progress_bar:
-        from tqdm.auto import tqdm
-        pbar = tqdm(total=cfg.total_iterations, initial=start_it, unit="it", dynamic_ncols=True)
-
+    reset_envs(start)
     t_start = time.perf_counter()
-    iteration = start_it
+    iteration, saved = start, start if ckpt is not None else None
     try:
-        for iteration in range(start_it + 1, cfg.total_iterations + 1):
-            t_it = time.perf_counter()
-            t_sim = t_pol = 0.0
-            finished_ret, finished_len = [], []
-            finished_terms: dict[str, list[float]] = {k: [] for k in reward_terms}
-            lr = learning_rate(cfg, iteration - 1)
-            optimizer.param_groups[0]["lr"] = lr
-            coefs.ent_coef = entropy_coef(cfg, iteration - 1)
-
-            # ======================================================== rollout
-            for t in range(T):
-                t0 = time.perf_counter()
-                valid = ~pending
-                raw = np.asarray(next_obs, np.float64)
-                if cfg.norm_obs and valid.any():
-                    obs_norm.update(raw if not pending.any() else raw[valid])
-                u = preprocess_np(obs_norm(raw), spec)
-                mu, std, v = np_forward(P_np, u, spec)
-                a = mu + std * rng.standard_normal((N, A), dtype=np.float32)
-                buf_u[t], buf_a[t], buf_v[t] = u, a, v
-                buf_logp[t] = np_gaussian_logp(a, mu, std)
-                t1 = time.perf_counter()
-                next_obs, reward, term, trunc, info = envs.step(np.clip(a, act_low, act_high))
-                t2 = time.perf_counter()
-                t_pol += t1 - t0
-                t_sim += t2 - t1
-                next_obs = np.asarray(next_obs)
-                reward = np.asarray(reward, np.float64)
-                term, trunc = np.asarray(term, bool), np.asarray(trunc, bool)
-                done = (term | trunc) & valid
-
-                # ---- bootstrap value at time-limit truncation (not at termination)
-                boot = buf_boot[t]
-                boot[:] = 0.0
-                trunc_only = done & ~term
-                if trunc_only.any():
-                    if autoreset == SAME_STEP:
-                        final = np.stack([np.asarray(info["final_obs"][i], np.float64)
-                                          for i in np.flatnonzero(trunc_only)])
-                    else:
-                        final = next_obs[trunc_only]
-                    boot[trunc_only] = value_of(final)
-                buf_r[t] = rew_scale(reward, done, valid)
-                buf_done[t] = done | ~valid  # invalid (reset) steps are cut out of the GAE recursion
-                buf_valid[t] = valid
-
-                # ---- episode statistics (raw rewards)
-                ep_ret[valid] += reward[valid]
-                ep_len[valid] += 1
-                if autoreset == SAME_STEP:
-                    add_terms(info, valid & ~done)
-                    if done.any() and "final_info" in info:
-                        add_terms(info["final_info"], done)
-                else:
-                    add_terms(info, valid)
-                if done.any():
-                    for i in np.flatnonzero(done):
-                        finished_ret.append(float(ep_ret[i]))
-                        finished_len.append(int(ep_len[i]))
-                        for k in reward_terms:
-                            v = float(ep_terms[k][i])
-                            finished_terms.setdefault(k, []).append(v / ep_len[i] if k in mean_keys else v)
-                    ep_ret[done], ep_len[done] = 0.0, 0
-                    for k in reward_terms:
-                        ep_terms[k][done] = 0.0
-                pending = done if autoreset == NEXT_STEP else no_pending
-            global_step += int(buf_valid.sum())
-
-            # ======================================================== advantages
-            last_v = value_of(next_obs)
-            adv, ret = compute_gae(buf_r, buf_v.astype(np.float64), buf_done, buf_boot.astype(np.float64),
-                                   last_v.astype(np.float64), cfg.gamma, cfg.gae_lambda)
-
-            # ======================================================== update
-            t_up = time.perf_counter()
-            idx = np.flatnonzero(buf_valid.reshape(-1))
-            data = {"u": torch.from_numpy(buf_u.reshape(T * N, D)[idx]),
-                    "a": torch.from_numpy(buf_a.reshape(T * N, A)[idx]),
-                    "logp": torch.from_numpy(buf_logp.reshape(-1)[idx]),
-                    "adv": torch.from_numpy(adv.reshape(-1)[idx].astype(np.float32)),
-                    "ret": torch.from_numpy(ret.reshape(-1)[idx].astype(np.float32)),
-                    "v": torch.from_numpy(buf_v.reshape(-1)[idx])}
-            n, mb = len(idx), cfg.minibatch_size
-            if compiled_update:  # all epochs x minibatches in one numba call (same maths, same RNG draws)
-                perms = np.stack([rng.permutation(n) for _ in range(cfg.update_epochs)])
-                stats_sum, n_mb = compiled_ppo_update(optimizer, data, perms, mb, coefs, spec, cfg.max_grad_norm)
-            else:
-                stats_sum = torch.zeros(5, dtype=torch.float64)
-                n_mb = 0
-                for _epoch in range(cfg.update_epochs):
-                    perm = torch.from_numpy(rng.permutation(n))
-                    shuffled = {k: x.index_select(0, perm) for k, x in data.items()}
-                    for s in range(0, n, mb):
-                        batch = {k: x[s:s + mb] for k, x in shuffled.items()}
-                        flat.grad, stats = loss_fn(flat, P, batch, coefs, spec)
-                        stats_sum += stats
-                        clip_grad_norm_(flat.grad, cfg.max_grad_norm)
-                        optimizer.step()
-                        n_mb += 1
-            stats = (stats_sum / max(n_mb, 1)).tolist()
+        for iteration in range(start + 1, cfg.total_iterations + 1):
+            t_iteration = time.perf_counter()
+            rollout = collector.collect(learner, cfg.gamma, cfg.gae_lambda)
+            env_steps += rollout.num_samples
+            t_update = time.perf_counter()
+            losses = learner.update(rollout, iteration - 1)
             t_done = time.perf_counter()
-
-            # ======================================================== log
-            row: dict[str, Any] = {
-                "iteration": iteration, "env_steps": global_step, "episodes": len(finished_ret),
-                "ep_return_mean": float(np.mean(finished_ret)) if finished_ret else float("nan"),
-                "ep_length_mean": float(np.mean(finished_len)) if finished_len else float("nan")}
-            for k in reward_terms:
-                vals = finished_terms.get(k, [])
-                row[k] = float(np.mean(vals)) if vals else float("nan")
-            row.update(zip(("policy_loss", "value_loss", "entropy", "approx_kl", "clip_frac"), stats))
-            row["ent_coef"] = coefs.ent_coef
-            row["learning_rate"] = lr
-            row["explained_variance"] = explained_variance(buf_v.reshape(-1)[idx], ret.reshape(-1)[idx])
-            dt = t_done - t_it
-            row.update({"time_s": time.perf_counter() - t_start, "sps": n / dt, "sim_s": t_sim,
-                        "policy_s": t_pol, "update_s": t_done - t_up})
-            log.append(row)
-            if writer is not None:
-                for k, val in row.items():
-                    if k != "iteration":
-                        writer.add_scalar(f"train/{k}", val, iteration)
-            if pbar is not None:
-                pbar.update(1)
-                pbar.set_postfix(ret=f"{row['ep_return_mean']:.1f}", sps=f"{row['sps']:.0f}", refresh=False)
-
-            # ======================================================== checkpoint (+ deterministic reset)
+            row = {"iteration": iteration, "env_steps": env_steps, **rollout.episodes, **losses,
+                   "time_s": time.perf_counter() - t_start, "sps": rollout.num_samples / (t_done - t_iteration),
+                   "sim_s": rollout.sim_s, "policy_s": rollout.policy_s, "update_s": t_done - t_update}
+            log.write(row)
             if cfg.checkpoint_every and iteration % cfg.checkpoint_every == 0:
-                next_obs, pending = reset_envs(iteration)
-                ep_ret[:], ep_len[:] = 0.0, 0
-                for k in reward_terms:
-                    ep_terms[k][:] = 0.0
-                _save_checkpoint(run_dir, cfg, spec, flat, optimizer, obs_norm, rew_scale, rng, iteration,
-                                 global_step, reward_terms)
+                checkpoint(iteration)
+                saved = iteration
             if callback is not None and callback(iteration, row) is False:
                 break
+    except KeyboardInterrupt:
+        how = (f"continue from its checkpoint of iteration {saved}: exocrutch train --resume {run_dir}"
+               if saved is not None else "no checkpoint was written yet, so there is nothing to resume")
+        raise TrainingInterrupted(f"training stopped in iteration {iteration} of {cfg.total_iterations}; "
+                                  f"{how}") from None
     finally:
-        if pbar is not None:
-            pbar.close()
-        if writer is not None:
-            writer.close()
-
-    policy = Policy(spec, flat.data, obs_norm.state_dict(), act_low, act_high,
-                    meta={"env_id": cfg.env_id, "iteration": iteration, "env_steps": global_step,
-                          "config": cfg.to_dict()})
-    return policy.save(run_dir / "policy.pt")
-
-
-# ==============================================================================================
-# one minibatch gradient; returns (flat gradient, stats [pg, v, entropy, kl, clipfrac]
-# ==============================================================================================
-def adam_state(optimizer: torch.optim.Adam, p: torch.Tensor) -> dict:
-    """The optimizer's state for ``p``, created as torch's Adam creates it on its first step if missing."""
-    st = optimizer.state[p]
-    if not st:
-        group = optimizer.param_groups[0]
-        if group.get("fused") or group.get("capturable"):
-            try:
-                from torch.optim.optimizer import _get_scalar_dtype
-                dtype = _get_scalar_dtype(is_fused=bool(group.get("fused")))
-            except (ImportError, TypeError):  # pragma: no cover
-                dtype = torch.float32
-            st["step"] = torch.zeros((), dtype=dtype, device=p.device)
-        else:
-            st["step"] = torch.tensor(0.0)
-        st["exp_avg"] = torch.zeros_like(p, memory_format=torch.preserve_format)
-        st["exp_avg_sq"] = torch.zeros_like(p, memory_format=torch.preserve_format)
-    return st
-
-
-def compiled_ppo_update(optimizer: torch.optim.Adam, data: dict[str, torch.Tensor],
-                        perms: np.ndarray, minibatch_size: int, coefs: LossCoefs, spec: NetSpec,
-                        max_grad_norm: float) -> tuple[torch.Tensor, int]:
-    """All ``len(perms)`` epochs of minibatch steps (gradient, clip, Adam) in one numba call
-    (:func:`exocrutch.ppo.fastupdate.ppo_update`), in place on the optimizer's parameter and state.
-
-    The optimizer holds one flat parameter vector (layout of ``spec``, one hidden layer); ``data`` the tensors
-    u, a, logp, adv, ret, v of the iteration; ``perms[e]`` the sample order of epoch e.  Returns (sums of
-    the per-minibatch stats [pg, v, entropy, kl, clipfrac] as float64 tensor, number of minibatch steps).
-    """
-    from .fastupdate import ppo_update
-
-    if len(spec.hidden_sizes) != 1:
-        raise ValueError("the compiled update supports exactly one hidden layer")
-    if len(optimizer.param_groups) != 1 or len(optimizer.param_groups[0]["params"]) != 1:
-        raise ValueError("the compiled update needs an optimizer over one flat parameter vector")
-    group = optimizer.param_groups[0]
-    params = group["params"][0]
-    if params.numel() != spec.num_params or not params.is_contiguous():
-        raise ValueError(f"parameter vector has {params.numel()} elements; the network needs {spec.num_params}")
-    if group.get("weight_decay", 0) or group.get("amsgrad") or group.get("maximize"):
-        raise ValueError("the compiled update implements plain Adam only")
-    st = adam_state(optimizer, params)
-    dt = params.dtype
-    arr = {k: np.ascontiguousarray(data[k].detach().to(dt).numpy()) for k in ("u", "a", "logp", "adv", "ret", "v")}
-    stats = np.zeros(5, np.float64)
-    b1, b2 = group["betas"]
-    n_mb = ppo_update(params.detach().numpy(), st["exp_avg"].numpy(), st["exp_avg_sq"].numpy(), float(st["step"]),
-                      arr["u"], arr["a"], arr["logp"], arr["adv"], arr["ret"], arr["v"],
-                      np.ascontiguousarray(perms, dtype=np.int64), int(minibatch_size), spec.obs_dim,
-                      spec.hidden_sizes[0], spec.act_dim, float(coefs.clip_coef), float(coefs.ent_coef),
-                      float(coefs.vf_coef), bool(coefs.norm_adv), bool(coefs.clip_vloss), float(coefs.vf_clip_coef),
-                      float(max_grad_norm), float(group["lr"]), float(b1), float(b2), float(group["eps"]),
-                      float(spec.min_std), stats)
-    st["step"] += n_mb
-    return torch.from_numpy(stats), int(n_mb)
-
-
-def _fused_step(flat, P, batch, coefs, spec) -> tuple[torch.Tensor, torch.Tensor]:
-    return ppo_loss_and_grad(P, batch, coefs, spec)
-
-
-def _autograd_step(flat, P, batch, coefs, spec) -> tuple[torch.Tensor, torch.Tensor]:
-    p = flat.detach().requires_grad_(True)
-    loss, stats = ppo_loss_autograd(views(p, spec), batch, coefs, spec)
-    (grad,) = torch.autograd.grad(loss, p)
-    return grad, stats
-
-
-def _save_checkpoint(run_dir, cfg, spec, flat, optimizer, obs_norm, rew_scale, rng, iteration, global_step,
-                     reward_terms) -> Path:
-    data = {"format": CHECKPOINT_FORMAT, "version": FORMAT_VERSION, "iteration": iteration,
-            "global_step": global_step, "config": cfg.to_dict(), "net_spec": spec.to_dict(),
-            "params": flat.detach().clone(), "optimizer": optimizer.state_dict(),
-            "obs_norm": obs_norm.state_dict(), "reward_scaler": rew_scale.state_dict(),
-            "reward_terms": list(reward_terms),
-            "env_reset_seed": env_reset_seed(cfg.seed, iteration),  # envs are reset with this on resume
-            "rng": {"trainer": rng.bit_generator.state, "numpy": np.random.get_state(),
-                    "torch": torch.get_rng_state(), "python": random.getstate()}}
-    path = run_dir / "checkpoints" / f"ckpt_{iteration:08d}.pt"
-    tmp = path.with_name(path.name + ".tmp")
-    torch.save(data, tmp)
-    os.replace(tmp, path)
-    for old in _checkpoint_paths(run_dir)[:-cfg.keep_checkpoints]:
-        old.unlink()
-    return path
+        log.close()
+    if cfg.checkpoint_every and saved != iteration:  # a finished run can be resumed and extended
+        checkpoint(iteration)
+    meta = {"env_id": cfg.env_id, "iteration": iteration, "env_steps": env_steps, "config": cfg.to_dict()}
+    return learner.policy(collector.action_low, collector.action_high, meta).save(run_dir / POLICY_FILE)

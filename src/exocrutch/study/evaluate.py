@@ -338,9 +338,14 @@ def make_eval_env(run_dir: Path, max_steps: int = EPISODE_STEPS, **render_kwargs
     import gymnasium as gym
 
     import exocrutch  # noqa: F401  (registers ExoCrutch-v0)
+    from exocrutch.ppo.config import ConfigError, check_trusted
 
     cfg = load_run_config(run_dir)
     env_id = cfg.get("env_id", "ExoCrutch-v0")
+    try:  # a 'module:Env' id would import code the run folder names
+        check_trusted({"env_id": env_id}, Path(run_dir) / "config.yaml", "evaluation opens registered ids only")
+    except ConfigError as e:
+        raise EvaluationError(str(e)) from None
     kwargs = dict(cfg.get("env_kwargs") or {})
     kwargs.update(render_kwargs)
     try:

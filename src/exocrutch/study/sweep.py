@@ -56,6 +56,7 @@ class SweepSpec:
     env_preset: str | None = None  # env preset ("paper" | "tuned") -> env_kwargs["preset"]
     overrides: list[str] = field(default_factory=list)  # "key=value" / "env_kwargs.name=value"
     small: bool = False
+    trust_config: bool = False  # a YAML preset may name its own vec_env_fn / env_id module (ppo.config.check_trusted)
 
     def __post_init__(self):
         self.weights = [float(w) for w in self.weights]
@@ -83,7 +84,7 @@ class SweepSpec:
                 name = run_name(w, s)
                 out.append({"name": name, "weight": w, "seed": s, "run_dir": str(root / name),
                             "log_dir": str(root / "logs"), "preset": self.preset,
-                            "overrides": self.overrides_for()})
+                            "overrides": self.overrides_for(), "trust_config": self.trust_config})
         return out
 
 
@@ -92,7 +93,8 @@ def build_run_config(job: dict[str, Any]):
     run's seed and weight."""
     from exocrutch.ppo.cli import build_config
 
-    return build_config(job["preset"], w_crutch=job["weight"], seed=job["seed"], overrides=job["overrides"])
+    return build_config(job["preset"], w_crutch=job["weight"], seed=job["seed"], overrides=job["overrides"],
+                        trust_config=job.get("trust_config", False))
 
 
 def validate(spec: SweepSpec) -> None:
@@ -100,11 +102,9 @@ def validate(spec: SweepSpec) -> None:
     try:
         cfg = build_run_config(spec.jobs()[0])
         if cfg.env_id == "ExoCrutch-v0":  # bad env options: fail before any run
-            from exocrutch.envs import EnvConfig
+            from exocrutch.envs.exo_env import task_config
 
-            kw = dict(cfg.env_kwargs)
-            kw.pop("num_threads", None)  # the batched simulator's option, not an EnvConfig field
-            EnvConfig.from_preset(kw.pop("preset", "paper"), **kw)
+            task_config(**cfg.env_kwargs)
     except Exception as e:  # noqa: BLE001 - ConfigError & co.
         raise SweepError(str(e).splitlines()[0] if str(e) else type(e).__name__) from None
 
@@ -174,10 +174,9 @@ def run_job(job: dict[str, Any], redirect: bool = True) -> dict[str, Any]:
 
 
 def _write_result(log_dir: Path, res: dict) -> None:
-    p = log_dir / f"{res['name']}.result.json"
-    tmp = p.with_name(p.name + ".tmp")
-    tmp.write_text(json.dumps(res, indent=2))
-    tmp.replace(p)
+    from exocrutch.ppo.files import atomic_write
+
+    atomic_write(log_dir / f"{res['name']}.result.json", json.dumps(res, indent=2))
 
 
 def _child(job: dict[str, Any]) -> None:  # multiprocessing target
@@ -198,11 +197,10 @@ def load_manifest(sweep_dir: str | Path) -> dict[str, Any]:
 
 
 def save_manifest(sweep_dir: Path, manifest: dict) -> None:
-    p = Path(sweep_dir) / MANIFEST
+    from exocrutch.ppo.files import atomic_write
+
     manifest["updated"] = datetime.now(timezone.utc).isoformat()
-    tmp = p.with_name(p.name + ".tmp")
-    tmp.write_text(json.dumps(manifest, indent=2))
-    tmp.replace(p)
+    atomic_write(Path(sweep_dir) / MANIFEST, json.dumps(manifest, indent=2))
 
 
 def _init_manifest(spec: SweepSpec, jobs: list[dict]) -> dict:
