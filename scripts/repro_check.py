@@ -7,9 +7,13 @@ aside) and the same policy tensors, before and after a change of the trainer's c
 Only the public API is used (``train``, ``load_policy``, ``build_config``), so the script runs against any
 version of the package: to make a reference at an older commit, put that commit's ``src`` first on the path::
 
-    git worktree add /tmp/old <commit>
+    git worktree add --detach /tmp/old <commit>
     PYTHONPATH=/tmp/old/src python scripts/repro_check.py write ref.json
+    git worktree remove /tmp/old
     PYTHONPATH=src python scripts/repro_check.py check ref.json
+
+``scripts/repro_reference.json`` was made so at dd0dca6 (main before the PPO redesign, with its physics); the
+first reference, at 654a49c, was matched 8 of 8 before the redesign was rebased onto the physics change.
 
 The ExoCrutch cases depend on the physics (``model.py``, ``envs/``), so a reference is only valid for code with the
 same physics; regenerate it at the commit before the trainer change (its commit is stored in the file).  The
