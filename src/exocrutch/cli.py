@@ -125,7 +125,10 @@ def convert(
 # the study (§II-F, §III): sweep, evaluate, table, plot, render, report  (exocrutch.study)
 # ---------------------------------------------------------------------------------------------
 def _numbers(text: Optional[str], kind=float, what: str = "value") -> Optional[list]:
-    """'0,1e4,2e4' -> [0.0, 10000.0, 20000.0]; None stays None; bad text -> one line, exit 2."""
+    """'0,1e4,2e4' -> [0.0, 10000.0, 20000.0]; None stays None; bad text -> one line, exit 2.
+
+    Not Typer's list options: those are repeated flags (--weights 0 --weights 1e4); the comma lists here are the
+    documented interface (README, scripts/main.sh, Table IV's grid in one argument)."""
     if text is None:
         return None
     try:
