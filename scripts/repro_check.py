@@ -12,7 +12,7 @@ version of the package: to make a reference at an older commit, put that commit'
     git worktree remove /tmp/old
     PYTHONPATH=src python scripts/repro_check.py check ref.json
 
-``scripts/repro_reference.json`` was made so at dd0dca6 (main before the PPO redesign, with its physics); the
+``scripts/repro_reference.json`` was made so at f1dfea8 (main before the PPO redesign, with its physics); the
 first reference, at 654a49c, was matched 8 of 8 before the redesign was rebased onto the physics change.
 
 The ExoCrutch cases depend on the physics (``model.py``, ``envs/``), so a reference is only valid for code with the
