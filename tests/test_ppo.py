@@ -360,7 +360,7 @@ def test_unknown_field_and_overrides():
         PPOConfig.from_dict({"lr": 1e-3})
     with pytest.raises(ConfigError, match="key=value"):
         build_config("paper", overrides=["learning_rate"])
-    with pytest.raises(ConfigError, match="unknown preset 'nope'; available: paper"):
+    with pytest.raises(ConfigError, match=r"unknown preset 'nope'; available: (\w+, )*paper, tuned"):
         build_config("nope")
     cfg = build_config("paper", w_crutch=3e4, seed=5, overrides=["learning_rate=1e-4", "env_kwargs.foo=2"])
     assert cfg.env_kwargs == {"w_crutch_reaction_force": 30000.0, "foo": 2}
