@@ -67,7 +67,7 @@ def _q(**kw):
                 trunk_pitch=np.array([0.35]), foot_flat_r=np.array([0.0]), foot_flat_l=np.array([0.0]),
                 crutch_displacement_r=np.array([0.004]), crutch_displacement_l=np.array([0.0]),
                 hip_flexion_r=np.array([0.3]), hip_flexion_l=np.array([0.3]),
-                imitation_error=np.array([0.0]), support_match=np.array([0.0]))
+                imitation_error=np.array([0.0]), end_effector_error=np.array([0.0]), support_match=np.array([0.0]))
     base.update({k: np.array([v], float) for k, v in kw.items()})
     return base
 
@@ -101,8 +101,9 @@ def test_reward_terms_against_hand_computed_values():
     # the gait terms weigh 0 in the paper's preset; in "gait": 5 exp(-e/σ²) and 3 × the support match
     assert R.reward_terms(_q(imitation_error=0.04, support_match=0.75), zero, cfg)["imitation"][0] == 0.0
     gait = EnvConfig.from_preset("gait")
-    t = R.reward_terms(_q(imitation_error=0.04, support_match=0.75), zero, gait)
+    t = R.reward_terms(_q(imitation_error=0.04, end_effector_error=0.001, support_match=0.75), zero, gait)
     assert t["imitation"][0] == pytest.approx(5 * np.exp(-0.04 / 0.2**2))
+    assert t["end_effector"][0] == pytest.approx(5 * np.exp(-0.001 / 0.05**2))
     assert t["support"][0] == pytest.approx(3 * 0.75)
     # eq. 15 as printed (linear) is one config value away; the baseline is w = 0
     lin = EnvConfig(crutch_force_exponent=1)

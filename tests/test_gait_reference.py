@@ -6,7 +6,7 @@ import pytest
 
 from exocrutch import model as M
 from exocrutch.envs import EnvConfig, EnvConfigError, ExoCrutchEnv, ExoCrutchVectorEnv
-from exocrutch.envs.core import reference_gait
+from exocrutch.envs.core import compiled_model, reference_gait
 from exocrutch.envs.reference import SUPPORTS, in_stance
 from exocrutch.envs.rewards import TERMS
 
@@ -14,7 +14,7 @@ from exocrutch.envs.rewards import TERMS
 @pytest.fixture(scope="module")
 def gait():
     cfg = EnvConfig.from_preset("gait")
-    return cfg, reference_gait(cfg), M.build_model()
+    return cfg, reference_gait(cfg), compiled_model(cfg)
 
 
 def _support_points(model, ref, phase):
@@ -76,11 +76,13 @@ def test_gait_env_observes_the_clock_and_starts_on_the_reference():
         assert np.hypot(obs[-2], obs[-1]) == pytest.approx(1.0)
         assert np.arctan2(obs[-2], obs[-1]) % (2 * np.pi) == pytest.approx(2 * np.pi * info["phase"], abs=1e-9)
         assert info["imitation_error"] < 1e-4  # reference-state initialisation (noise only)
+        assert info["end_effector_error"] < 1e-3  # m²: the feet and tips where the reference has them
     assert len(set(np.round(phases, 6))) == 4  # RSI: random phases
     _, reward, _, _, info = env.step(np.zeros(env.action_space.shape))
     assert info["phase"] == pytest.approx((phases[-1] + env.sim.dt / env.sim.ref.period) % 1.0)
     assert reward == pytest.approx(sum(info[f"reward_{t}"] for t in TERMS))
     assert 0 < info["reward_imitation"] <= 5.0 and 0 <= info["reward_support"] <= 3.0
+    assert 0 < info["reward_end_effector"] <= 5.0
 
 
 def test_zero_residual_tracks_the_reference_and_steps():
@@ -131,3 +133,24 @@ def test_reference_needs_pd_actions():
         EnvConfig.from_preset("paper", reference="four_point")
     with pytest.raises(EnvConfigError, match="reference='walk'"):
         EnvConfig.from_preset("gait", reference="walk")
+
+
+def test_end_effector_error_sees_a_foot_out_of_place():
+    env = ExoCrutchEnv(preset="gait", reference_state_init=False)
+    env.reset(seed=0)
+    sim = env.sim
+    base = sim.quantities()["end_effector_error"][0]
+    sim.support_places[0, 1, 1] += 0.1  # the left foot 10 cm higher than the reference has it
+    assert sim.quantities()["end_effector_error"][0] == pytest.approx(base + 0.1**2 / 4, abs=2e-3)
+
+
+def test_wider_crutch_tips_in_the_gait_preset():
+    narrow = M.build_model()
+    wide = compiled_model(EnvConfig.from_preset("gait"))
+    y = lambda m: mujoco.MjData(m)  # noqa: E731
+    d_n, d_w = y(narrow), y(wide)
+    for m, d in ((narrow, d_n), (wide, d_w)):
+        mujoco.mj_resetDataKeyframe(m, d, m.key("stand").id)
+        mujoco.mj_kinematics(m, d)
+    tip = lambda m, d: abs(d.geom_xpos[m.geom("crutch_r").id][1])  # noqa: E731
+    assert tip(wide, d_w) - tip(narrow, d_n) == pytest.approx(0.10, abs=5e-3)

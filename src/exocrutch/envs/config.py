@@ -14,14 +14,14 @@ class EnvConfigError(ValueError):
 PAPER_TERMS = ("walk", "walk_straight", "dont_fall", "action", "orientation", "flat_contact",
                "crutch_reaction_force", "hip_angle", "ensure_crutch_contact")
 #: Terms beyond the paper, for the reference gait (``reference="four_point"``); weight 0 unless a preset sets it
-GAIT_TERMS = ("imitation", "support")
+GAIT_TERMS = ("imitation", "end_effector", "support")
 TERMS = PAPER_TERMS + GAIT_TERMS
 
 #: The paper's weights (§II-E): eq. 6 w_walk = 1, eq. 7 1, eq. 8 the alive bonus 5, the action cost 0.1, eq. 9
 #: 8, eq. 10 10, eq. 15 4·10⁴ (Table IV agent 1; 0 = the baseline), eq. 16 and eq. 17 the penalties 2.
 PAPER_SCALES = {"walk": 1.0, "walk_straight": 1.0, "dont_fall": 5.0, "action": 0.1, "orientation": 8.0,
                 "flat_contact": 10.0, "crutch_reaction_force": 4.0e4, "hip_angle": 2.0,
-                "ensure_crutch_contact": 2.0, "imitation": 0.0, "support": 0.0}
+                "ensure_crutch_contact": 2.0, "imitation": 0.0, "end_effector": 0.0, "support": 0.0}
 
 
 def _check_nonnegative(name: str, v) -> None:
@@ -36,6 +36,9 @@ class EnvConfig:
     # --- model and simulation
     urdf: str | None = None  # subject URDF; None = the paper's subject, bundled
     xml_file: str | None = None  # a compiled MJCF (``exocrutch model --out``) instead of building from the URDF
+    #: m between each crutch tip and the foot's outer edge; None: the model's clinical fit (5 cm). Wider
+    #: tips (the tripod position) widen the support triangle when a foot is lifted
+    crutch_tip_lateral: float | None = None
     frame_skip: int = 5  # physics steps of 2 ms per action: 100 Hz control
     arm_control: str = "policy"  # "policy": the action includes the 4 arm torques; "pd": arms held by a PD
     #: "torque": the action is the motor torques (the paper). "pd": the action is joint-angle targets about the
@@ -77,7 +80,8 @@ class EnvConfig:
     foot_shift: float = -0.06
     reference_state_init: bool = True  # reset at a random phase of the reference (DeepMimic's RSI)
     imitation_sigma: float = 0.2  # rad; r_imitation = exp(−mean (q − q_ref)² / σ²)
-    support_load_bw: float = 0.03  # a support carrying more than this share of body weight is loaded
+    end_effector_sigma: float = 0.05  # m; r_end_effector = exp(−mean |p − p_ref|² / σ²) over the four supports
+    support_load_bw: float = 0.01  # a support carrying more than this share of body weight (8 N) is loaded
     #: the weight of each reward term (eq. 18: reward = Σ scales[k]·r_k); the paper's values by default. Any
     #: ``w_<term>=`` keyword of ``from_preset`` / ``gym.make`` sets ``scales[<term>]``.
     scales: dict = field(default_factory=lambda: dict(PAPER_SCALES))
@@ -86,7 +90,7 @@ class EnvConfig:
     NONNEGATIVE = ("frame_skip", "arm_pd_stiffness", "arm_pd_damping", "pd_leg_stiffness", "pd_leg_damping",
                    "pd_arm_stiffness", "pd_arm_damping", "pd_action_scale", "reset_noise_scale", "c_walk",
                    "crutch_contact_threshold", "step_length", "foot_lift", "crutch_lift", "pelvis_drop",
-                   "imitation_sigma", "support_load_bw")
+                   "imitation_sigma", "end_effector_sigma", "support_load_bw")
 
     def __post_init__(self):
         for name in self.NONNEGATIVE:
@@ -171,5 +175,6 @@ PRESETS: dict[str, dict] = {
     # swing). Weights and reasons in docs/paper.md.
     "gait": {"c_walk": 100.0, "action_mode": "pd", "healthy_pitch_range": (-0.3, 1.2), "reference": "four_point",
              "pd_action_scale": 0.3, "pd_leg_stiffness": 1000.0, "pd_leg_damping": 50.0, "pd_arm_stiffness": 300.0,
-             "pd_arm_damping": 10.0, "scales": {"walk": 5.0, "imitation": 5.0, "support": 3.0}},
+             "pd_arm_damping": 10.0, "crutch_tip_lateral": 0.15,
+             "scales": {"walk": 5.0, "imitation": 5.0, "end_effector": 5.0, "support": 3.0}},
 }

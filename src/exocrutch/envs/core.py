@@ -8,6 +8,7 @@ so a copy's trajectory does not depend on which thread stepped it before.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import mujoco
@@ -17,16 +18,24 @@ from mujoco import rollout as mj_rollout
 from exocrutch import model as M
 from exocrutch.envs import rewards as R
 from exocrutch.envs.config import EnvConfig
-from exocrutch.envs.reference import build_reference, in_stance
+from exocrutch.envs.reference import build_reference, in_stance, support_places
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
 
 @functools.lru_cache(maxsize=8)
-def _compiled(urdf: str | None, xml_file: str | None) -> mujoco.MjModel:
+def _compiled(urdf: str | None, xml_file: str | None, crutch_tip_lateral: float | None = None) -> mujoco.MjModel:
     if xml_file is not None:
         return mujoco.MjModel.from_xml_path(xml_file)
-    return M.build_model(M.ModelConfig() if urdf is None else M.ModelConfig(urdf=urdf))
+    cfg = M.ModelConfig() if urdf is None else M.ModelConfig(urdf=urdf)
+    if crutch_tip_lateral is not None:  # the crutch tips placed wider: the fit follows
+        cfg = cfg.replace(crutch=dataclasses.replace(cfg.crutch, tip_lateral=crutch_tip_lateral))
+    return M.build_model(cfg)
+
+
+def compiled_model(cfg: EnvConfig) -> mujoco.MjModel:
+    """The (cached, shared: copy before editing) compiled model of ``cfg``."""
+    return _compiled(cfg.urdf, cfg.xml_file, cfg.crutch_tip_lateral)
 
 
 #: the EnvConfig fields the reference gait depends on (besides the model)
@@ -35,21 +44,23 @@ REFERENCE_FIELDS = ("reference", "step_length", "desired_velocity", "foot_lift",
 
 
 @functools.lru_cache(maxsize=8)
-def _reference(urdf: str | None, xml_file: str | None, plan: tuple):
-    cfg = EnvConfig(urdf=urdf, xml_file=xml_file, action_mode="pd", **dict(zip(REFERENCE_FIELDS, plan)))
-    return build_reference(_compiled(urdf, xml_file), cfg)
+def _reference(urdf: str | None, xml_file: str | None, crutch_tip_lateral: float | None, plan: tuple):
+    cfg = EnvConfig(urdf=urdf, xml_file=xml_file, crutch_tip_lateral=crutch_tip_lateral, action_mode="pd",
+                    **dict(zip(REFERENCE_FIELDS, plan)))
+    return build_reference(compiled_model(cfg), cfg)
 
 
 def reference_gait(cfg: EnvConfig):
     """The reference gait of ``cfg`` (solved once per model and plan, then cached), or None."""
     if cfg.reference is None:
         return None
-    return _reference(cfg.urdf, cfg.xml_file, tuple(getattr(cfg, f) for f in REFERENCE_FIELDS))
+    return _reference(cfg.urdf, cfg.xml_file, cfg.crutch_tip_lateral,
+                      tuple(getattr(cfg, f) for f in REFERENCE_FIELDS))
 
 
 def load_model(cfg: EnvConfig) -> mujoco.MjModel:
     """A fresh copy of the configured model, with the arm PD installed as joint springs if asked for."""
-    model = M.copy_model(_compiled(cfg.urdf, cfg.xml_file))
+    model = M.copy_model(compiled_model(cfg))
     if cfg.arm_control == "pd":  # springs about the standing pose, damping integrated implicitly
         key = model.key("stand").id
         for name in M.ARM_JOINTS:
@@ -142,6 +153,7 @@ class Sim:
         self._seg = np.array([m.body(b).id for b in SEGMENTS])
         self.ref = reference_gait(cfg)
         self.phase = np.zeros(self.n)  # of the reference gait, in cycles
+        self.support_places = np.zeros((self.n, 4, 2))  # feet and crutch tips: forward of the pelvis, height
         if self.ref is not None:  # reference columns of the actuated joints, in actuator order
             self._ref_cols = np.array([list(M.JOINTS).index(m.actuator(int(a)).name) for a in self.actuated])
         self.obs_dim = sum(size for _, size, _ in observation_layout(self.n_act, self.ref is not None))
@@ -234,6 +246,8 @@ class Sim:
             self.com[i] = d.subtree_com[0]
             self._derived[i, :10 * len(SEGMENTS)] = d.cinert[self._seg].ravel()
             self._derived[i, 10 * len(SEGMENTS):] = d.cvel[self._seg].ravel()
+            if self.ref is not None:
+                self.support_places[i] = support_places(m, d)
 
     # ------------------------------------------------------------------ observation / quantities
     def observation(self) -> np.ndarray:
@@ -256,13 +270,15 @@ class Sim:
         """Tracking of the reference gait: joint-angle error and the support schedule (zeros without one)."""
         if self.ref is None:
             zero = np.zeros(self.n)
-            return {"phase": zero, "imitation_error": zero, "support_match": zero}
+            return {"phase": zero, "imitation_error": zero, "end_effector_error": zero, "support_match": zero}
         q_ref = self.ref.at(self.phase)[0]
         error = np.mean((qp[:, self.idx.joint_qpos] - q_ref) ** 2, axis=1)
+        places = np.sum((self.support_places - self.ref.points_at(self.phase)) ** 2, axis=2).mean(axis=1)
         threshold = self.cfg.support_load_bw * self.body_weight
         loads = np.stack([forces[:, 0:4].sum(1), forces[:, 4:8].sum(1), forces[:, 8], forces[:, 9]], axis=1)
         match = np.mean((loads > threshold) == in_stance(self.phase), axis=1)
-        return {"phase": self.phase.copy(), "imitation_error": error, "support_match": match}
+        return {"phase": self.phase.copy(), "imitation_error": error, "end_effector_error": places,
+                "support_match": match}
 
     def quantities(self) -> dict:
         """The raw quantities the reward and ``info`` are made of, each an ``(N,)`` array."""

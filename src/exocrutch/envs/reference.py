@@ -36,11 +36,14 @@ ELBOW_START, KNEE_START = 0.9, 0.4
 @dataclass(frozen=True)
 class GaitReference:
     """One gait cycle sampled at ``phase`` (K,): joint angles and velocities in ``M.JOINTS`` order (K, 10),
-    the pelvis height, its orientation (w, x, y, z) and forward speed."""
+    the supports' places (K, 4, 2) in ``SUPPORTS`` order — forward from the pelvis and height above the floor
+    of each foot's ankle and crutch tip's sphere centre [m] —, the pelvis height, its orientation (w, x, y, z)
+    and forward speed."""
 
     phase: np.ndarray
     joints: np.ndarray
     joint_velocities: np.ndarray
+    points: np.ndarray
     root_height: float
     root_quat: np.ndarray
     velocity: float
@@ -48,13 +51,18 @@ class GaitReference:
 
     def at(self, phase) -> tuple[np.ndarray, np.ndarray]:
         """Joint angles and velocities at ``phase`` (array (N,) in [0, 1)), linearly interpolated, periodic."""
+        return self._interpolate(self.joints, phase), self._interpolate(self.joint_velocities, phase)
+
+    def points_at(self, phase) -> np.ndarray:
+        """The supports' places (N, 4, 2) at ``phase``, as ``points``."""
+        return self._interpolate(self.points, phase)
+
+    def _interpolate(self, table: np.ndarray, phase) -> np.ndarray:
         k = len(self.phase)
         u = (np.asarray(phase, np.float64) % 1.0) * k
         i0 = np.floor(u).astype(int) % k
-        i1 = (i0 + 1) % k
-        w = (u - np.floor(u))[:, None]
-        return ((1 - w) * self.joints[i0] + w * self.joints[i1],
-                (1 - w) * self.joint_velocities[i0] + w * self.joint_velocities[i1])
+        w = (u - np.floor(u)).reshape((-1,) + (1,) * (table.ndim - 1))
+        return (1 - w) * table[i0] + w * table[(i0 + 1) % k]
 
 
 def in_stance(phase) -> np.ndarray:
@@ -93,6 +101,13 @@ def _points(model, data):
     """World positions of the supports' reference points: foot bodies, crutch-tip sphere centres."""
     return {s: (data.xpos[model.body(s).id] if s.startswith("foot") else data.geom_xpos[model.geom(s).id]).copy()
             for s in SUPPORTS}
+
+
+def support_places(model, data) -> np.ndarray:
+    """(4, 2): each support's reference point forward of the pelvis and above the floor (``SUPPORTS`` order)."""
+    pts = _points(model, data)
+    pelvis_x = data.qpos[0]
+    return np.array([[pts[s][0] - pelvis_x, pts[s][2]] for s in SUPPORTS])
 
 
 def _solve(model, data, root, targets, q, joint_qpos, joint_dof, iters: int = 60) -> np.ndarray:
@@ -165,5 +180,11 @@ def build_reference(model: mujoco.MjModel, cfg, samples: int = 200) -> GaitRefer
             q = joints[k] = _solve(model, data, root, targets, q, joint_qpos, joint_dof)
     dphase = 1.0 / samples
     vel = (np.roll(joints, -1, 0) - np.roll(joints, 1, 0)) / (2 * dphase * period)
-    return GaitReference(phase=phases, joints=joints, joint_velocities=vel, root_height=float(root[2]),
+    points = np.zeros((samples, len(SUPPORTS), 2))
+    for k in range(samples):
+        data.qpos[:7] = root
+        data.qpos[joint_qpos] = joints[k]
+        mujoco.mj_kinematics(model, data)
+        points[k] = support_places(model, data)
+    return GaitReference(phase=phases, joints=joints, joint_velocities=vel, points=points, root_height=float(root[2]),
                          root_quat=root[3:7].copy(), velocity=float(cfg.desired_velocity), period=float(period))

@@ -77,6 +77,13 @@ def r_imitation(imitation_error, sigma: float):
     return np.exp(-imitation_error / sigma**2)
 
 
+def r_end_effector(end_effector_error, sigma: float):
+    """Beyond the paper (DeepMimic's end-effector reward): ``exp(−e/σ²)``, e = mean over the four supports
+    (feet, crutch tips) of the squared distance [m²] of their place (forward of the pelvis, height) from the
+    reference's: lift the swinging foot, plant the crutch ahead."""
+    return np.exp(-end_effector_error / sigma**2)
+
+
 def r_support(support_match):
     """Beyond the paper (a periodic contact reward, Siekmann et al.): the share of the four supports (feet,
     crutch tips) that are loaded exactly when the reference gait has them on the ground."""
@@ -100,6 +107,7 @@ def unweighted_terms(q: dict, action, cfg) -> dict:
         "ensure_crutch_contact": r_ensure_crutch_contact(q["crutch_displacement_r"], q["crutch_displacement_l"],
                                                          cfg.crutch_contact_threshold),
         "imitation": r_imitation(q["imitation_error"], cfg.imitation_sigma),
+        "end_effector": r_end_effector(q["end_effector_error"], cfg.end_effector_sigma),
         "support": r_support(q["support_match"]),
     }
 
