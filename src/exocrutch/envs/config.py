@@ -49,6 +49,10 @@ class EnvConfig:
     pd_arm_stiffness: float = 100.0
     pd_arm_damping: float = 5.0
     pd_action_scale: float = 1.0  # rad of target offset per unit action
+    #: rad per unit action for the six leg motors; None: ``pd_action_scale``. A small leg residual about a
+    #: reference gait keeps the steps the reference's (the policy cannot cancel a swing), as an exoskeleton
+    #: replaying its trajectory, while the arms keep ``pd_action_scale`` to balance on the crutches
+    pd_leg_action_scale: float | None = None
     arm_pd_stiffness: float = 300.0  # N·m/rad, only with arm_control="pd"
     arm_pd_damping: float = 15.0  # N·m·s/rad
     reset_noise_scale: float = 0.01  # uniform noise on joint angles [rad] and velocities [rad/s] at reset
@@ -115,6 +119,8 @@ class EnvConfig:
             if not plo < phi:
                 raise EnvConfigError(f"healthy_pitch_range={self.healthy_pitch_range!r} is inverted: need min < max")
             object.__setattr__(self, "healthy_pitch_range", (float(plo), float(phi)))
+        if self.pd_leg_action_scale is not None:
+            _check_nonnegative("pd_leg_action_scale", self.pd_leg_action_scale)
         if self.reference not in (None, "four_point"):
             raise EnvConfigError(f"reference={self.reference!r} is not one of None, 'four_point'")
         if self.reference is not None and (self.action_mode != "pd" or self.arm_control != "policy"):
@@ -174,7 +180,7 @@ PRESETS: dict[str, dict] = {
     # a support schedule (each foot and crutch loaded when the reference has it on the ground, unloaded in its
     # swing). Weights and reasons in docs/paper.md.
     "gait": {"c_walk": 100.0, "action_mode": "pd", "healthy_pitch_range": (-0.3, 1.2), "reference": "four_point",
-             "pd_action_scale": 0.3, "pd_leg_stiffness": 1000.0, "pd_leg_damping": 50.0, "pd_arm_stiffness": 300.0,
+             "pd_action_scale": 0.3, "pd_leg_action_scale": 0.1, "pd_leg_stiffness": 1000.0, "pd_leg_damping": 50.0, "pd_arm_stiffness": 300.0,
              "pd_arm_damping": 10.0, "crutch_tip_lateral": 0.15,
              "scales": {"walk": 5.0, "imitation": 5.0, "end_effector": 5.0, "support": 3.0}},
 }

@@ -134,6 +134,8 @@ class Sim:
             self._kp = m.actuator_gainprm[self.actuated, 0].copy()
             self._kd = -m.actuator_biasprm[self.actuated, 2].copy()
             self._target0 = m.key_qpos[m.key("stand").id][self._act_qpos]
+            leg = cfg.pd_action_scale if cfg.pd_leg_action_scale is None else cfg.pd_leg_action_scale
+            self._action_scale = np.array([leg if jn_ in M.LEG_JOINTS else cfg.pd_action_scale for jn_ in jn])
         self.dt = m.opt.timestep * cfg.frame_skip
         self.nstate = mujoco.mj_stateSize(m, STATE_SPEC)
         self.num_threads = min(num_threads, num_envs)
@@ -203,11 +205,11 @@ class Sim:
 
     def pd_targets(self, action: np.ndarray) -> np.ndarray:
         """Joint-angle targets of the PD motors: the standing pose, or the reference gait one control step
-        ahead, plus ``pd_action_scale`` rad per unit of the (clipped) action."""
+        ahead, plus ``pd_action_scale`` (legs: ``pd_leg_action_scale``) rad per unit of the (clipped) action."""
         base = self._target0
         if self.ref is not None:
             base = self.ref.at(self.phase + self.dt / self.ref.period)[0][:, self._ref_cols]
-        return base + self.cfg.pd_action_scale * action
+        return base + self._action_scale * action
 
     def step(self, action: np.ndarray) -> np.ndarray:
         """Advance all copies by one control step with normalised actions (N, n_act) ∈ [−1, 1]. Returns a bool
