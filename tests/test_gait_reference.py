@@ -50,7 +50,7 @@ def test_reference_puts_stance_supports_on_the_floor_and_lifts_the_swinging_one(
     # ankle reaches its dorsiflexion limit in swing, so the toes hang lower than the ankle's lift
     ankle_lift = _support_points(model, ref, 0.375)["foot_l"][2] - _support_points(model, ref, 0.625)["foot_l"][2]
     assert ankle_lift == pytest.approx(cfg.foot_lift, abs=2e-3)
-    assert _support_points(model, ref, 0.375)["foot_l"][1] > 0.03  # the sole clears the verdict's 2 cm
+    assert _support_points(model, ref, 0.375)["foot_l"][1] > 0.05  # the sole clears the verdict's 2 cm well
     assert _support_points(model, ref, 0.125)["crutch_r"][1] == pytest.approx(cfg.crutch_lift, abs=5e-3)
 
 
@@ -62,7 +62,7 @@ def test_reference_steps_forward_by_one_stride_per_cycle(gait):
     liftoff = _support_points(model, ref, 0.25)["foot_l"][0]
     assert touchdown - liftoff == pytest.approx(0.75 * 2 * cfg.step_length, abs=5e-3)
     np.testing.assert_allclose(ref.at(np.array([0.0]))[0], ref.at(np.array([1.0 - 1e-9]))[0], atol=1e-6)
-    assert np.abs(ref.joint_velocities).max() < 6.0  # rad/s: a smooth plan
+    assert np.abs(ref.joint_velocities).max() < 7.0  # rad/s: a smooth plan (human knee in swing: ≈6)
 
 
 def test_gait_env_observes_the_clock_and_starts_on_the_reference():

@@ -75,7 +75,7 @@ class EnvConfig:
     #: policy's residual (``pd_action_scale`` rad per unit action), the observation gains the gait clock
     reference: str | None = None
     step_length: float = 0.24  # m; the gait period follows: 2·step_length / desired_velocity
-    foot_lift: float = 0.05  # m, lift of the swinging foot's ankle at mid-swing (its toes hang lower: the sole clears ≈3 cm)
+    foot_lift: float = 0.10  # m, lift of the swinging foot's ankle at mid-swing (its toes hang lower: the sole clears 7 cm)
     crutch_lift: float = 0.05  # m, crutch-tip lift at mid-swing
     pelvis_drop: float = 0.05  # m below the standing pose: the legs reach the steps with bent knees
     crutch_shift: float = -0.03  # m; the crutch tips' mean place relative to the standing fit (arm reach)
