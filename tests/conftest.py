@@ -1,5 +1,2 @@
-import os
-
-# headless rendering in tests, whatever imports mujoco first
-os.environ.setdefault("MUJOCO_GL", "egl")
-os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+"""No MUJOCO_GL default here: the tests render as a user does, with the backend picked when rendering starts
+(set MUJOCO_GL to test one backend)."""

@@ -283,3 +283,151 @@ def test_pitch_band_counts_as_a_fall():
         ExoCrutchEnv(healthy_pitch_range=(1.0, 0.0))
     with pytest.raises(EnvConfigError, match="action_mode"):
         ExoCrutchEnv(action_mode="velocity")
+
+
+# =============================================================================================
+# the Gymnasium-MuJoCo surface: model, data, dt, frame_skip, init_qpos/qvel, set_state, sensors, rendering
+# =============================================================================================
+def test_mujoco_surface_mirrors_the_simulator():
+    import mujoco
+
+    e = gym.make("ExoCrutch-v0").unwrapped
+    assert isinstance(e.model, mujoco.MjModel) and isinstance(e.data, mujoco.MjData)
+    assert e.model is e.sim.model  # the simulated model itself, not a copy
+    assert e.frame_skip == 5 and e.dt == pytest.approx(e.model.opt.timestep * 5) == pytest.approx(0.01)
+    assert e.init_qpos.shape == (e.model.nq,) and (e.init_qvel == 0).all()
+    e.reset(seed=0)
+    assert np.abs(e.data.qpos - e.init_qpos).max() <= e.config.reset_noise_scale  # the keyframe, perturbed
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        _, _, _, _, info = e.step(rng.uniform(-1, 1, 10))
+    # data is the simulator's state after the step, forward-computed: positions, sensors, the step's controls
+    assert np.array_equal(e.data.qpos, e.sim.qpos()[0]) and np.array_equal(e.data.qvel, e.sim.qvel()[0])
+    assert np.array_equal(e.state_vector(), np.r_[e.data.qpos, e.data.qvel])
+    k = e.sim.idx.spring_stiffness[-2]
+    assert e.data.sensor("crutch_r_force").data[0] == pytest.approx(k * e.data.joint("crutch_r").qpos[0])
+    assert max(e.data.sensor("crutch_r_force").data[0], 0) == pytest.approx(info["crutch_force_r"])
+    assert np.array_equal(e.data.ctrl[:6], info["actuator_torque"][:6])  # torque mode: ctrl = the torques
+
+
+def test_set_state_then_step_equals_the_batched_simulator():
+    """Write a state of the batched simulator into a single env through set_state: the next step is the same."""
+    import mujoco
+
+    venv = ExoCrutchVectorEnv(num_envs=3)
+    venv.reset(seed=4)
+    rng = np.random.default_rng(1)
+    for _ in range(30):  # somewhere mid-motion
+        venv.step(rng.uniform(-0.5, 0.5, (3, 10)))
+    k = 2
+    qpos, qvel = venv.sim.qpos()[k].copy(), venv.sim.qvel()[k].copy()
+    e = ExoCrutchEnv()
+    e.reset(seed=99)  # a different state, overwritten below
+    e.set_state(qpos, qvel)
+    assert np.array_equal(e.data.qpos, qpos) and np.array_equal(e.data.qvel, qvel)
+    before = mujoco.MjData(e.model)
+    mujoco.mj_setState(e.model, before, e.sim.state[0], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    a = rng.uniform(-0.5, 0.5, (3, 10))
+    ov, rv, _, _, iv = venv.step(a)
+    o, r, _, _, info = e.step(a[k])
+    assert np.array_equal(o, ov[k]) and r == rv[k]
+    assert info["x_velocity"] == iv["x_velocity"][k] and info["crutch_force_l"] == iv["crutch_force_l"][k]
+    # and it is plain MuJoCo: frame_skip mj_steps of the model with the step's controls land on the same state
+    before.ctrl[:] = e.data.ctrl
+    mujoco.mj_step(e.model, before, nstep=e.frame_skip)
+    assert np.array_equal(before.qpos, e.data.qpos)
+    with pytest.raises(ValueError, match=r"qpos has shape \(3,\).*expected \(27,\) and \(26,\)"):
+        e.set_state(np.zeros(3), qvel)
+
+
+def test_named_sensors_read_the_loads():
+    from exocrutch import model as M
+
+    e = ExoCrutchEnv(preset="tuned")
+    e.reset(seed=0)
+    for _ in range(200):  # zero action holds the standing pose: feet and crutches loaded
+        e.step(np.zeros(10))
+    d, s = e.data, lambda n: d.sensor(n).data
+    assert set(M.SENSORS) <= {e.model.sensor(i).name for i in range(e.model.nsensor)}
+    forces = M.spring_forces(e.model, d)
+    for i, spring in enumerate(M.SPRINGS):
+        assert s(f"{spring}_force")[0] == pytest.approx(forces[i])
+    assert s("foot_r_force")[0] == pytest.approx(forces[:4].sum()) and s("foot_l_force")[0] == pytest.approx(
+        forces[4:8].sum())
+    weight = M.total_mass(e.model) * 9.81
+    loads = s("foot_r_force")[0] + s("foot_l_force")[0] + s("crutch_r_force")[0] + s("crutch_l_force")[0]
+    assert loads == pytest.approx(weight, rel=0.15) and s("crutch_r_force")[0] > 20  # standing: they carry the weight
+    assert s("trunk_orientation") == pytest.approx(d.qpos[3:7])
+    assert s("com_velocity").shape == (3,) and np.abs(s("com_velocity")).max() < 0.1  # standing still
+
+
+def test_info_has_motor_torques_and_joint_velocities_in_actuator_order():
+    e = ExoCrutchEnv(preset="tuned", arm_control="pd")
+    _, info0 = e.reset(seed=0)
+    assert info0["actuator_torque"].shape == info0["joint_velocity"].shape == (6,)
+    _, _, _, _, info = e.step(np.r_[1.0, np.zeros(5)])
+    assert info["actuator_torque"][0] == pytest.approx(e.sim.limits[0])  # saturated hip_r servo
+    hip_knee_r = [e.data.joint(n).qvel[0] for n in ("hip_r", "knee_r")]
+    assert info["joint_velocity"][:2] == pytest.approx(hip_knee_r)
+
+
+def test_render_depth_array_in_metres():
+    e = ExoCrutchEnv(render_mode="depth_array", width=160, height=120)
+    e.reset(seed=0)
+    depth = e.render()
+    e.close()
+    assert depth.shape == (120, 160) and depth.dtype == np.float32
+    # the bottom row sees the floor: a horizontal camera at height h looking down by the angle θ of that row
+    # sees it at depth h / tan θ
+    cam = e.model.camera("side").id
+    h = e.data.cam_xpos[cam][2]
+    theta = np.arctan(np.tan(np.radians(e.model.cam_fovy[cam]) / 2) * (1 - 1 / 120))
+    assert np.median(depth[-1]) == pytest.approx(h / np.tan(theta), rel=0.02)
+    body = depth[:60][depth[:60] < 10]  # above the horizon: the body, 3.2 m beside the camera; the sky is far
+    assert body.size > 100 and 2.8 < np.median(body) < 3.6 and depth[0, 0] > 20
+
+
+def test_render_human_opens_mujocos_viewer(monkeypatch):
+    """Headless, the viewer itself cannot open: check the wiring with a stand-in for launch_passive."""
+    import mujoco.viewer
+
+    calls = {"launch": [], "sync": 0}
+
+    class FakeHandle:
+        def is_running(self):
+            return True
+
+        def sync(self):
+            calls["sync"] += 1
+
+        def close(self):
+            calls["closed"] = True
+
+    def launch_passive(model, data, **kw):
+        calls["launch"].append((model, data))
+        return FakeHandle()
+
+    monkeypatch.setenv("DISPLAY", ":99")
+    monkeypatch.setattr(mujoco.viewer, "launch_passive", launch_passive)
+    monkeypatch.setattr("glfw.init", lambda: True)
+    e = gym.make("ExoCrutch-v0", render_mode="human")
+    e.reset(seed=0)
+    for _ in range(3):
+        e.step(e.action_space.sample())
+    e.close()
+    base = e.unwrapped
+    assert calls["launch"] == [(base.model, base.data)]  # once, on the env's own model and data
+    assert calls["sync"] == 4 and calls["closed"]  # reset + 3 steps
+
+
+def test_render_human_without_display_is_one_clear_line(monkeypatch):
+    from exocrutch.render import RenderError
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    e = ExoCrutchEnv(render_mode="human")
+    with pytest.raises(RenderError, match="needs a display.*rgb_array") as err:
+        e.reset(seed=0)
+    assert "\n" not in str(err.value)
+    with pytest.raises(ValueError, match="render_mode='rgbd'"):
+        ExoCrutchEnv(render_mode="rgbd")

@@ -153,6 +153,20 @@ def test_second_subject_builds_and_stands():
     assert rec[:, 1].min() > 0.85
 
 
+def test_bundled_subjects_by_bare_name(tmp_path, monkeypatch):
+    assert M.bundled_subjects() == ["humanSubject01_48dof.urdf", "humanSubject02_48dof.urdf"]
+    r = subprocess.run([sys.executable, "-m", "exocrutch.cli", "model", "--urdf", "humanSubject02_48dof.urdf",
+                        "--stand-seconds", "0"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith("total mass 96.20 kg")  # subject 02: 79.4 kg + exoskeleton + crutches + spheres
+    monkeypatch.chdir(tmp_path)  # no such file here: the bundled one is meant
+    spec = M.build_spec(M.ModelConfig(urdf="humanSubject02_48dof.urdf"))
+    assert spec.modelname == "exocrutch_humanSubject02_48dof"
+    (tmp_path / "humanSubject02_48dof.urdf").write_text("<robot/>")  # a file of that name here wins
+    with pytest.raises(M.ModelError, match="lacks required joint"):
+        M.build_spec(M.ModelConfig(urdf="humanSubject02_48dof.urdf"))
+
+
 def _broken(tmp_path, text, name="bad.urdf"):
     p = tmp_path / name
     p.write_text(text)

@@ -1,5 +1,5 @@
 """The study tools: Table V metrics by hand, a miniature sweep (processes and Ray), crash/resume, table, plots,
-report, render, and the CLI's bad-input handling."""
+report, render (the CLI's bad-input handling: tests/test_cli.py)."""
 
 from __future__ import annotations
 
@@ -298,38 +298,3 @@ def test_render_strip_and_video(local_sweep, tmp_path):
     assert frames[0].shape[:2] == (48, 64)
     diffs = [np.abs(frames[i].astype(int) - frames[i + 1].astype(int)).mean() for i in range(len(frames) - 1)]
     assert np.abs(frames[0].astype(int) - frames[-1].astype(int)).mean() > 0.5 and max(diffs) > 0
-
-
-# =============================================================================================
-# the CLI: bad input -> one line, exit code 2
-# =============================================================================================
-def test_cli_bad_input_exit_2(local_sweep, tmp_path):
-    from typer.testing import CliRunner
-
-    from exocrutch.cli import app
-
-    root, _ = local_sweep
-    empty = tmp_path / "empty"
-    empty.mkdir()
-    (empty / "config.yaml").write_text("seed: 0\n")
-    cases = [(["evaluate", str(tmp_path / "nope")], "run folder not found"),
-             (["evaluate", str(empty)], "no policy.pt"),
-             (["table", str(tmp_path / "nope")], "sweep folder not found"),
-             (["plot", str(empty)], "no sweep.json"),
-             (["plot", str(root), "--weights", "5e4"], "unknown weight"),
-             (["render", str(root), "--weight", "3e4"], "unknown weight"),
-             (["report", str(empty)], "no sweep.json"),
-             (["sweep", str(tmp_path / "s"), "--weights", "0,abc"], "not a comma-separated list"),
-             (["sweep", str(tmp_path / "s"), "--weights", "-1"], "weights must be >= 0"),
-             (["sweep", str(tmp_path / "s"), "--set", "no_such_field=1"], "unknown config field"),
-             (["sweep", str(tmp_path / "s"), "--preset", "nope"], "unknown preset"),
-             (["sweep", str(tmp_path / "s"), "--env-preset", "nope"], "unknown preset 'nope'"),
-             (["sweep", str(tmp_path / "s"), "--set", "env_kwargs.w_walkk=1"], "unknown environment option")]
-    runner = CliRunner()
-    for args, msg in cases:
-        r = runner.invoke(app, args)
-        assert r.exit_code == 2, (args, r.output)
-        out = r.output if hasattr(r, "output") else r.stdout
-        assert msg in out, (args, out)
-        assert out.strip().count("\n") == 0, (args, out)  # one line
-    assert not (tmp_path / "s" / "sweep.json").exists()  # bad input runs nothing

@@ -1,11 +1,8 @@
-"""exocrutch: RL walking controllers for a lower-limb exoskeleton user on forearm crutches."""
+"""exocrutch: RL walking controllers for a lower-limb exoskeleton user on forearm crutches.
 
-import os as _os
-
-# Headless rendering by default (MuJoCo reads this when it is first imported); set MUJOCO_GL=glfw for a window.
-_os.environ.setdefault("MUJOCO_GL", "egl")
-if _os.environ["MUJOCO_GL"] in ("egl", "osmesa"):
-    _os.environ.setdefault("PYOPENGL_PLATFORM", _os.environ["MUJOCO_GL"])
+Importing it registers ``ExoCrutch-v0`` with Gymnasium and leaves ``MUJOCO_GL`` alone: the OpenGL backend is
+picked when rendering starts (``exocrutch.render``).
+"""
 
 __version__ = "0.1.0"
 

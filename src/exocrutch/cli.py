@@ -1,7 +1,12 @@
-"""The ``exocrutch`` command line."""
+"""The ``exocrutch`` command line.
+
+Every bad input -- a usage error (unknown option, a value of the wrong type, a missing argument) or a value the
+command cannot use -- is one line on stderr, ``error: ...``, and exit status 2, before anything is written.
+"""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Optional
 
@@ -14,11 +19,40 @@ app = typer.Typer(add_completion=False, no_args_is_help=True,
 @app.callback()
 def _root():
     """exocrutch: model, environment, training and the paper's study."""
+    from exocrutch.glbackend import RenderError, check_mujoco_gl
+
+    try:  # MuJoCo reads MUJOCO_GL when it is imported and fails on a value it cannot use
+        check_mujoco_gl()
+    except RenderError as e:
+        _fail(str(e))
 
 
 def _fail(msg: str) -> None:
-    typer.secho(f"error: {msg}", err=True, fg=typer.colors.RED)
+    typer.secho(f"error: {' '.join(str(msg).split())}", err=True, fg=typer.colors.RED)
     raise typer.Exit(2)
+
+
+def _at_least(**values) -> None:
+    """``--name`` must be >= its bound: ``_at_least(episodes=(episodes, 1))``."""
+    for name, (value, bound) in values.items():
+        if value < bound:
+            _fail(f"--{name.replace('_', '-')} {value:g} must be >= {bound:g}")
+
+
+def _positive(**values) -> None:
+    for name, value in values.items():
+        if not value > 0:
+            _fail(f"--{name.replace('_', '-')} {value:g} must be > 0")
+
+
+def _suffix(path: Optional[Path], option: str, allowed: tuple[str, ...]) -> None:
+    """An output file of one of the ``allowed`` suffixes, not a folder."""
+    if path is None:
+        return
+    if path.is_dir():
+        _fail(f"--{option} {path} is a folder; give a file name ({', '.join(allowed)})")
+    if path.suffix.lower() not in allowed:
+        _fail(f"--{option} {path}: the file name must end in {' or '.join(allowed)}")
 
 
 @app.command()
@@ -29,11 +63,21 @@ def model(
     stand_seconds: float = typer.Option(5.0, help="simulate quiet standing this long and report the loads"),
 ):
     """Build the human–exoskeleton–crutch model; print its summary and quiet-standing loads."""
-    import mujoco
     import numpy as np
 
     from exocrutch import model as M
+    from exocrutch.render import RenderError
 
+    _at_least(stand_seconds=(stand_seconds, 0))
+    _suffix(out, "out", (".xml",))
+    _suffix(image, "image", (".png", ".jpg"))
+    if image is not None:
+        from exocrutch.glbackend import requested_backend
+
+        try:
+            requested_backend()
+        except RenderError as e:
+            _fail(str(e))
     cfg = M.ModelConfig() if urdf is None else M.ModelConfig(urdf=str(urdf))
     try:
         spec = M.build_spec(cfg)
@@ -51,14 +95,17 @@ def model(
         typer.echo(f"quiet standing ({stand_seconds:g} s, PD hold; mean of the last second): springs carry "
                    f"{forces.sum():.1f} N of {weight:.1f} N weight; feet {forces[:-2].sum():.1f} N, crutches "
                    f"{forces[-2:].sum():.1f} N = {100 * share:.1f} % of body weight")
+    if image is not None:  # first: rendering is what can still fail, and then nothing is written
+        from exocrutch.render import standing_image
+
+        try:
+            typer.echo(f"wrote {standing_image(mdl, image)}")
+        except RenderError as e:
+            _fail(str(e))
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(spec.to_xml())
         typer.echo(f"wrote {out}")
-    if image is not None:
-        from exocrutch.render import standing_image
-
-        typer.echo(f"wrote {standing_image(mdl, image)}")
 
 
 @app.command()
@@ -74,13 +121,16 @@ def train(
                                       "vec_env_fn / env_id module (imports and runs that code)"),
 ):
     """Train a controller with the paper's PPO (Tables II–III)."""
-    from exocrutch.envs import EnvConfigError
-    from exocrutch.ppo import CheckpointError, ConfigError, TrainingInterrupted
+    from exocrutch.ppo import TrainingInterrupted
     from exocrutch.ppo.cli import train_command
 
+    if w_crutch is not None:
+        _at_least(w_crutch=(w_crutch, 0))
+    if resume is not None and not resume.is_dir():
+        _fail(f"--resume {resume}: run folder not found")
     try:
         path = train_command(preset, w_crutch, seed, run_dir, resume, set_, trust_config)
-    except (ConfigError, CheckpointError, EnvConfigError) as e:
+    except _study_errors() as e:
         _fail(str(e))
     except TrainingInterrupted as e:
         typer.secho(str(e), err=True, fg=typer.colors.YELLOW)
@@ -97,6 +147,9 @@ def export(
     from exocrutch.ppo import CheckpointError, ConfigError
     from exocrutch.ppo.cli import export_command
 
+    _suffix(onnx, "onnx", (".onnx",))
+    if not (run / "policy.pt" if run.is_dir() else run).is_file():
+        _fail(f"{run}: no policy.pt (a run folder with a finished training, or a policy.pt file)")
     try:
         typer.echo(f"wrote {export_command(run, onnx)}")
     except (ConfigError, CheckpointError, FileNotFoundError) as e:
@@ -143,11 +196,14 @@ def _numbers(text: Optional[str], kind=float, what: str = "value") -> Optional[l
 
 
 def _study_errors():
+    """The one-line errors of bad input (configs, run and sweep folders, subject files, rendering)."""
     from exocrutch.envs import EnvConfigError
+    from exocrutch.model import ModelError
     from exocrutch.ppo import CheckpointError, ConfigError
+    from exocrutch.render import RenderError
     from exocrutch.study import EvaluationError, SweepError
 
-    return (SweepError, EvaluationError, ConfigError, CheckpointError, EnvConfigError)
+    return (SweepError, EvaluationError, ConfigError, CheckpointError, EnvConfigError, ModelError, RenderError)
 
 
 @app.command()
@@ -192,8 +248,7 @@ def evaluate(
     from exocrutch.study import evaluate_run
     from exocrutch.study.evaluate import check_run
 
-    if episodes < 1 or steps < 1:
-        _fail("--episodes and --steps must be >= 1")
+    _at_least(episodes=(episodes, 1), steps=(steps, 1), weight=(weight, 0))
     seed_list = _numbers(seeds, int, "seeds")
     try:
         for r in runs:
@@ -211,7 +266,7 @@ def evaluate(
 
 @app.command()
 def table(
-    sweep_dir: Path = typer.Argument(..., help="sweep folder"),
+    sweep_dir: Path = typer.Argument(..., help="sweep folder (or one run folder)"),
     out: Optional[Path] = typer.Option(None, help="folder for table.md / table.csv (default: the sweep folder)"),
     weights: Optional[str] = typer.Option(None, help="only these weights, comma-separated"),
     evaluate_missing: bool = typer.Option(True, "--evaluate/--no-evaluate", help="evaluate runs that lack evaluation.json"),
@@ -219,9 +274,11 @@ def table(
     steps: int = typer.Option(2000, help="steps per episode when evaluating"),
     boot: int = typer.Option(10000, help="bootstrap resamples for the reduction's 95% interval"),
 ):
-    """Table V: one row per weight, mean ± std over seeds, crutch-cost reduction vs the baseline."""
+    """Table V: one row per weight, mean ± std over seeds, crutch-cost reduction vs the baseline (a single run
+    folder is a table of one row)."""
     from exocrutch.study import make_table
 
+    _at_least(episodes=(episodes, 1), steps=(steps, 1), boot=(boot, 1))
     try:
         md, _, paths = make_table(sweep_dir, out, evaluate_missing, episodes, steps, boot,
                                   weights=_numbers(weights, float, "weights"))
@@ -233,7 +290,7 @@ def table(
 
 @app.command()
 def plot(
-    sweep_dir: Path = typer.Argument(..., help="sweep folder"),
+    sweep_dir: Path = typer.Argument(..., help="sweep folder (or one run folder)"),
     out: Optional[Path] = typer.Option(None, help="folder for the PNGs (default: the sweep folder)"),
     window: int = typer.Option(100, help="moving-average window (§III: 100; min(window, iterations) is used)"),
     weights: Optional[str] = typer.Option(None, help="only these weights, comma-separated"),
@@ -241,8 +298,7 @@ def plot(
     """Fig. 4 (smoothed return vs iterations, mean ± std over seeds, per weight) and crutch load vs iterations."""
     from exocrutch.study import make_plots
 
-    if window < 1:
-        _fail("--window must be >= 1")
+    _at_least(window=(window, 1))
     try:
         paths = make_plots(sweep_dir, out, window, _numbers(weights, float, "weights"))
     except _study_errors() as e:
@@ -267,36 +323,78 @@ def render(
     video: bool = typer.Option(True, "--video/--no-video", help="also write episode.mp4"),
 ):
     """Fig. 5: gait-sequence strip (gait_strip.png) and an MP4 (episode.mp4) of an evaluation episode."""
-    from exocrutch.study import render_run, sweep_runs
+    from exocrutch.study import render_run
 
-    if camera not in ("side", "front"):
-        _fail(f"--camera {camera!r}: allowed side, front")
-    if min(frames, width, height, fps) < 1 or seconds <= 0 or strip_seconds < 0:
-        _fail("--frames, --width, --height, --fps and --seconds must be positive")
+    _check_view(camera, width, height, fps, seconds)
+    _at_least(frames=(frames, 1), strip_seconds=(strip_seconds, 0), strip_start=(strip_start, 0))
     try:
-        if (run / "sweep.json").is_file() or weight is not None:
-            cands = sweep_runs(run, [weight] if weight is not None else None)
-            if weight is None:
-                weight = max(r["weight"] for r in cands)
-                cands = [r for r in cands if r["weight"] == weight]
-            if seed is not None:
-                cands = [r for r in cands if r["seed"] == seed]
-                if not cands:
-                    _fail(f"{run}: no run with weight {weight:g} and seed {seed}")
-            run = Path(sorted(cands, key=lambda r: r["seed"])[0]["dir"])
-        res = render_run(run, out, episode_seed, seconds, frames, strip_seconds, strip_start, camera, width, height,
-                         fps, video)
+        res = render_run(_pick_run(run, weight, seed), out, episode_seed, seconds, frames, strip_seconds,
+                         strip_start, camera, width, height, fps, video)
     except _study_errors() as e:
-        _fail(str(e))
-    except RuntimeError as e:  # no GL
         _fail(str(e))
     typer.echo(f"{res['frames']} frames of {res['steps']} steps; wrote {res['strip']}"
                + (f", {res['video']}" if "video" in res else ""))
 
 
+def _check_view(camera: str, width: int, height: int, fps: int, seconds: float) -> None:
+    if camera not in ("side", "front"):
+        _fail(f"--camera {camera!r}: allowed side, front")
+    _at_least(width=(width, 1), height=(height, 1), fps=(fps, 1))
+    _positive(seconds=seconds)
+
+
+def _pick_run(run: Path, weight: Optional[float], seed: Optional[int]) -> Path:
+    """``run`` itself, or from a sweep folder the run of ``weight`` (default: the largest, as Fig. 5) and
+    ``seed`` (default: the first)."""
+    from exocrutch.study import sweep_runs
+
+    if not ((run / "sweep.json").is_file() or weight is not None or seed is not None):
+        return run
+    cands = sweep_runs(run, [weight] if weight is not None else None)
+    if weight is None:
+        weight = max(r["weight"] for r in cands)
+        cands = [r for r in cands if r["weight"] == weight]
+    if seed is not None:
+        cands = [r for r in cands if r["seed"] == seed]
+        if not cands:
+            _fail(f"{run}: no run with weight {weight:g} and seed {seed}")
+    return Path(sorted(cands, key=lambda r: r["seed"])[0]["dir"])
+
+
+@app.command()
+def play(
+    run: Path = typer.Argument(..., help="run folder (or a sweep folder: --weight/--seed, default the largest weight)"),
+    video: Optional[Path] = typer.Option(None, help="write an MP4 here instead of opening the viewer (headless)"),
+    weight: Optional[float] = typer.Option(None, help="with a sweep folder: the run of this weight"),
+    seed: Optional[int] = typer.Option(None, help="with a sweep folder: the run of this seed (default: first)"),
+    seconds: float = typer.Option(20.0, help="simulated time to play (s)"),
+    episode_seed: int = typer.Option(10000, help="reset seed of the (first) episode"),
+    camera: str = typer.Option("side", help="video camera: side | front"),
+    width: int = typer.Option(640), height: int = typer.Option(480),
+    fps: int = typer.Option(25, help="video frames per simulated second"),
+):
+    """Watch a trained policy walk, its crutch and foot loads shown: live in MuJoCo's viewer (needs a display),
+    or headless into an MP4 with --video."""
+    from exocrutch.study.play import play_live, play_video
+
+    _check_view(camera, width, height, fps, seconds)
+    _suffix(video, "video", (".mp4",))
+    try:
+        run = _pick_run(run, weight, seed)
+        if video is None:
+            res = play_live(run, seconds, episode_seed)
+            typer.echo(f"played {res['steps']} steps in {res['episodes']} episode(s)")
+        else:
+            res = play_video(run, video, seconds, episode_seed, camera, width, height, fps)
+            typer.echo(f"{res['frames']} frames of {res['steps']} steps" + (" (fell)" if res["fell"] else "")
+                       + f"; wrote {res['video']}")
+    except _study_errors() as e:
+        _fail(str(e))
+
+
 @app.command()
 def report(
-    sweep_dir: Path = typer.Argument(..., help="sweep folder"),
+    sweep_dir: Path = typer.Argument(..., help="sweep folder (or one run folder)"),
     out: Optional[Path] = typer.Option(None, help="HTML file (default: SWEEP/report.html)"),
     evaluate_missing: bool = typer.Option(True, "--evaluate/--no-evaluate", help="evaluate runs that lack evaluation.json"),
     render_strip: bool = typer.Option(True, "--render/--no-render", help="render a gait strip if none exists"),
@@ -306,17 +404,53 @@ def report(
     """One self-contained HTML page: Table V, Fig. 4, crutch load, gait strip, configurations."""
     from exocrutch.study import make_report
 
+    _at_least(episodes=(episodes, 1), steps=(steps, 1))
+    _suffix(out, "out", (".html",))
     try:
         path = make_report(sweep_dir, out, evaluate_missing, render_strip, episodes, steps)
     except _study_errors() as e:
         _fail(str(e))
-    except RuntimeError as e:
-        _fail(str(e))
     typer.echo(f"wrote {path}")
 
 
-def main():  # pragma: no cover
-    app()
+def _given_value(param, args: list[str]) -> str:
+    """``--seed 'abc'``: the option and the value given for it on the command line, if there is one."""
+    for opt in getattr(param, "opts", None) or []:
+        if not opt.startswith("-"):
+            continue
+        for i, a in enumerate(args):
+            if a == opt and i + 1 < len(args):
+                return f"{opt} {args[i + 1]!r}"
+            if a.startswith(opt + "="):
+                return f"{opt} {a.split('=', 1)[1]!r}"
+    return ""
+
+
+def main(argv: Optional[list[str]] = None) -> None:
+    """The console script: the typer app, with click's usage errors (unknown option, bad type, missing
+    argument) as one line and exit 2 instead of a usage box."""
+    try:  # typer >= 0.20 carries its own copy of click
+        from typer._click.exceptions import UsageError
+        from typer.exceptions import Abort
+    except ImportError:  # pragma: no cover - older typer on click
+        from click.exceptions import Abort, UsageError
+
+    args = sys.argv[1:] if argv is None else list(argv)
+    if not args:
+        app(args=[], prog_name="exocrutch")  # no command: typer prints the help
+    try:
+        code = typer.main.get_command(app).main(args=args, prog_name="exocrutch", standalone_mode=False)
+    except UsageError as e:
+        where = e.ctx.command_path if e.ctx is not None else "exocrutch"
+        value = _given_value(getattr(e, "param", None), args)
+        msg = " ".join(e.format_message().split())
+        typer.secho(f"error: {where}: {value + ': ' if value else ''}{msg} (see {where} --help)", err=True,
+                    fg=typer.colors.RED)
+        raise SystemExit(2) from None
+    except Abort:
+        typer.secho("aborted", err=True)
+        raise SystemExit(1) from None
+    raise SystemExit(code if isinstance(code, int) else 0)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -191,10 +191,43 @@ class ModelConfig:
 
 
 # --------------------------------------------------------------------------------------------- loading
+def bundled_subjects() -> list[str]:
+    """File names of the subject URDFs bundled in ``exocrutch/assets``."""
+    return sorted(p.name for p in ASSETS.iterdir() if p.name.endswith(".urdf"))
+
+
+def resolve_urdf(urdf: str | Path) -> Path:
+    """The subject file ``urdf`` names: a path as given if it exists, else a bundled subject's bare file name
+    (``"humanSubject02_48dof.urdf"``); anything else is a one-line ModelError listing the bundled subjects."""
+    path = Path(urdf)
+    if path.is_file():
+        return path
+    if path.name == str(urdf) and path.name in bundled_subjects():
+        return Path(str(ASSETS / path.name))
+    raise ModelError(f"{urdf}: subject URDF not found (a path, or a bundled subject: "
+                     f"{', '.join(bundled_subjects())})")
+
+
+def check_subject(urdf: str | Path) -> Path:
+    """The resolved subject file, checked (exists, parses, has the required joints and links) without MuJoCo."""
+    path = resolve_urdf(urdf)
+    _check_urdf(path)
+    return path
+
+
+def load_compiled(xml_file: str | Path) -> mujoco.MjModel:
+    """A compiled MJCF (``exocrutch model --out``); a missing or broken file is a one-line ModelError."""
+    path = Path(xml_file)
+    if not path.is_file():
+        raise ModelError(f"{path}: model XML not found")
+    try:
+        return mujoco.MjModel.from_xml_path(str(path))
+    except ValueError as e:
+        raise ModelError(f"{path}: MuJoCo cannot load it ({str(e).strip().splitlines()[0]})") from None
+
+
 def _check_urdf(path: Path) -> None:
     """Fail with one line naming the file and the problem, before MuJoCo's multi-line messages."""
-    if not path.is_file():
-        raise ModelError(f"{path}: subject URDF not found")
     try:
         root = ET.parse(path).getroot()
     except ET.ParseError as e:
@@ -218,8 +251,7 @@ def _quat_axis(axis, angle) -> np.ndarray:
 
 
 def _load_human(cfg: ModelConfig) -> mujoco.MjSpec:
-    path = Path(cfg.urdf)
-    _check_urdf(path)
+    path = check_subject(cfg.urdf)
     try:
         spec = mujoco.MjSpec.from_file(str(path))
     except Exception as e:  # MuJoCo's parser error: keep its first line
@@ -503,6 +535,43 @@ def _add_crutches(spec: mujoco.MjSpec, cfg: ModelConfig, fit) -> None:
                     sc.crutch_radius, sc)
 
 
+#: The named sensors (``data.sensor(name).data``), computed by MuJoCo with every step:
+#:
+#: ==========================  ====  =======================================================================
+#: name                        size  value
+#: ==========================  ====  =======================================================================
+#: ``<spring>_force``          1     each contact spring's force k·d [N], compression positive (SPRINGS)
+#: ``foot_r/l_force``          1     a foot's load: the sum of its four springs' k·d [N]
+#: ``crutch_r/l_force``        1     a crutch's load: its tip spring's k·d [N] (one of the ``<spring>_force``)
+#: ``trunk_orientation``       4     the trunk's (pelvis') orientation, unit quaternion (w, x, y, z), world
+#: ``com_velocity``            3     the whole body's centre-of-mass velocity [m/s], world frame
+#: ==========================  ====  =======================================================================
+#:
+#: A spring's force is a fixed tendon ``<spring>_force`` of coefficient k on its slide joint (a tendon's
+#: "length" is Σ coef·q), read by a ``tendonpos`` sensor; the tendons have no stiffness, damping or limit,
+#: so they do not change the dynamics. Negative values are a spring in tension (sphere in the air).
+SENSORS = tuple(f"{s}_force" for s in SPRINGS) + ("foot_r_force", "foot_l_force", "trunk_orientation",
+                                                   "com_velocity")
+
+
+def _add_sensors(spec: mujoco.MjSpec) -> None:
+    """The named sensors of ``SENSORS``, appended after everything else (addresses of the rest unchanged)."""
+    springs = {j.name: j for j in spec.joints if j.name in SPRINGS}
+    groups = {f"{s}_force": [s] for s in SPRINGS}
+    groups.update({f"foot_{side}_force": [s for s in FOOT_SPRINGS if s.startswith(f"foot_{side}_")]
+                   for side in "rl"})
+    for name, members in groups.items():
+        tendon = spec.add_tendon(name=name)
+        for s in members:
+            tendon.wrap_joint(s, springs[s].stiffness[0])
+        spec.add_sensor(name=name, type=mujoco.mjtSensor.mjSENS_TENDONPOS, objtype=mujoco.mjtObj.mjOBJ_TENDON,
+                        objname=name)
+    spec.add_sensor(name="trunk_orientation", type=mujoco.mjtSensor.mjSENS_FRAMEQUAT,
+                    objtype=mujoco.mjtObj.mjOBJ_XBODY, objname="Pelvis")
+    spec.add_sensor(name="com_velocity", type=mujoco.mjtSensor.mjSENS_SUBTREELINVEL,
+                    objtype=mujoco.mjtObj.mjOBJ_BODY, objname="Pelvis")
+
+
 def build_spec(cfg: ModelConfig | None = None) -> mujoco.MjSpec:
     """The full model as an ``MjSpec`` (edit it further before compiling if you like)."""
     cfg = cfg or ModelConfig()
@@ -515,6 +584,7 @@ def build_spec(cfg: ModelConfig | None = None) -> mujoco.MjSpec:
     fit = _fit_crutches(spec, cfg, feet)
     _add_crutches(spec, cfg, fit)
     _add_actuators(spec, cfg)
+    _add_sensors(spec)
     model = spec.copy().compile()
     data = mujoco.MjData(model)
     q = _pose_qpos(model, cfg.pose, fit["shoulder"], fit["elbow"], fit["incline"])

@@ -1,44 +1,117 @@
-"""Headless rendering (MuJoCo's offscreen renderer over EGL or OSMesa)."""
+"""Rendering: offscreen frames (RGB, depth) and MuJoCo's interactive viewer.
+
+The OpenGL backend is picked when rendering starts, not at import (importing exocrutch leaves ``MUJOCO_GL``
+alone): see ``exocrutch.glbackend``.
+
+Offscreen frames come from Gymnasium's ``OffScreenViewer`` (the renderer of its MuJoCo environments: overlays,
+markers, RGB and depth), with only its backend choice replaced: its own fallback takes ``glfw`` on a machine
+without a display, where GLFW's context creation does not fail but every frame does.
+"""
 
 from __future__ import annotations
 
 import os
+import warnings
 from pathlib import Path
 
 import mujoco
 import numpy as np
+from gymnasium.envs.mujoco.mujoco_rendering import OffScreenViewer
+
+from exocrutch.glbackend import INSTALL_HINT, RenderError, first_line, gl_context, has_display, requested_backend
+
+__all__ = ["Offscreen", "RenderError", "offscreen", "open_viewer", "standing_image"]
 
 
-class Renderer:
-    """A thin wrapper that renders named cameras of a model to RGB arrays."""
+class Offscreen(OffScreenViewer):
+    """Gymnasium's offscreen renderer on the backend ``glbackend.gl_context`` picks.
 
-    def __init__(self, model: mujoco.MjModel, height: int = 480, width: int = 640):
-        try:
-            self._r = mujoco.Renderer(model, height, width)
-        except Exception as e:  # no GL: say what to install, in one line
-            raise RuntimeError(
-                f"headless rendering failed with MUJOCO_GL={os.environ.get('MUJOCO_GL')} ({e}); install EGL "
-                "(apt-get install libegl1 libgl1-mesa-dri) or OSMesa (libosmesa6) and set MUJOCO_GL") from None
+    ``rgb(camera)`` is an ``(H, W, 3)`` uint8 frame, ``depth(camera)`` an ``(H, W)`` float32 distance from the
+    camera plane [m]; ``set_overlay(gridpos, left, right)`` draws two text columns at a corner of every frame
+    from then on (Gymnasium's ``add_overlay`` appends to them instead)."""
 
-    def frame(self, data: mujoco.MjData, camera: str) -> np.ndarray:
-        self._r.update_scene(data, camera)
-        return self._r.render().copy()
+    def _get_opengl_backend(self, width: int, height: int):
+        self.backend, self.opengl_context = gl_context(width, height)
 
-    def close(self):
-        self._r.close()
+    def free(self):
+        if getattr(self, "opengl_context", None) is not None:  # not if the context never opened
+            super().free()
+            self.opengl_context = None
+
+    def set_overlay(self, gridpos: int, left: str, right: str = "") -> None:
+        self._overlays[gridpos] = [left, right]
+
+    def clear_overlays(self) -> None:
+        self._overlays.clear()
+
+    def rgb(self, camera: str | int) -> np.ndarray:
+        return self.render("rgb_array", camera_id=self._camera_id(camera)).copy()
+
+    def depth(self, camera: str | int) -> np.ndarray:
+        """Metric depth: the z-buffer (near plane 0, far plane 1) mapped back through the perspective projection."""
+        z = self.render("depth_array", camera_id=self._camera_id(camera)).astype(np.float64)
+        extent = self.model.stat.extent
+        near, far = self.model.vis.map.znear * extent, self.model.vis.map.zfar * extent
+        return (near / (1.0 - z * (1.0 - near / far))).astype(np.float32)
+
+    def _camera_id(self, camera: str | int) -> int:
+        return camera if isinstance(camera, int) else self.model.camera(camera).id
+
+
+def offscreen(model: mujoco.MjModel, data: mujoco.MjData, width: int, height: int) -> Offscreen:
+    """An :class:`Offscreen` renderer of ``data``; the model's offscreen framebuffer grows to fit if needed."""
+    requested_backend()  # a bad MUJOCO_GL fails here, before any OpenGL state
+    model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
+    model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+    try:
+        return Offscreen(model, data, width, height)
+    except RenderError:
+        raise
+    except Exception as e:  # noqa: BLE001 - MuJoCo's FatalError when the context is not usable
+        raise RenderError(f"rendering failed ({first_line(e)}); {INSTALL_HINT}, or set MUJOCO_GL") from None
+
+
+def open_viewer(model: mujoco.MjModel, data: mujoco.MjData, **kwargs):
+    """MuJoCo's interactive viewer on ``model``/``data`` (``mujoco.viewer.launch_passive``; ``kwargs`` go there):
+    a window that shows ``data`` at each ``handle.sync()``. Without a display, a one-line RenderError (the
+    viewer's own start would fail in its thread and leave the caller waiting)."""
+    if not has_display():
+        raise RenderError("render_mode='human' opens MuJoCo's viewer window and needs a display (DISPLAY is not "
+                          "set); headless, use render_mode='rgb_array' or `exocrutch play RUN --video out.mp4`")
+    import glfw
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        if not glfw.init():
+            raise RenderError(f"cannot open a window on DISPLAY={os.environ.get('DISPLAY')!r} (GLFW cannot "
+                              "initialise); headless, use `exocrutch play RUN --video out.mp4`")
+    import mujoco.viewer
+
+    return mujoco.viewer.launch_passive(model, data, **kwargs)
+
+
+#: what the model picture's legend names, by colour
+MODEL_LEGEND = ("grey: exoskeleton, motors", "silver: crutches", "red: contact springs")
 
 
 def standing_image(model: mujoco.MjModel, path: Path, height: int = 480, width: int = 480) -> Path:
-    """PNG of the model in its ``stand`` keyframe, front view beside side view."""
+    """PNG of the model in its ``stand`` keyframe, front view beside side view, each labelled, with a legend."""
     import imageio.v3 as iio
 
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, model.key("stand").id)
     mujoco.mj_forward(model, data)
-    r = Renderer(model, height, width)
-    img = np.concatenate([r.frame(data, "front"), r.frame(data, "side")], axis=1)
-    r.close()
+    r = offscreen(model, data, width, height)
+    try:
+        left, right = mujoco.mjtGridPos.mjGRID_TOPLEFT, mujoco.mjtGridPos.mjGRID_TOPRIGHT
+        r.set_overlay(left, "front view")
+        front = r.rgb("front")
+        r.set_overlay(left, "side view\nwalks to the right")
+        r.set_overlay(right, "\n".join(MODEL_LEGEND))
+        side = r.rgb("side")
+    finally:
+        r.close()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    iio.imwrite(path, img)
+    iio.imwrite(path, np.concatenate([front, side], axis=1))
     return path

@@ -26,7 +26,7 @@ STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 @functools.lru_cache(maxsize=8)
 def _compiled(urdf: str | None, xml_file: str | None, crutch_tip_lateral: float | None = None) -> mujoco.MjModel:
     if xml_file is not None:
-        return mujoco.MjModel.from_xml_path(xml_file)
+        return M.load_compiled(xml_file)
     cfg = M.ModelConfig() if urdf is None else M.ModelConfig(urdf=urdf)
     if crutch_tip_lateral is not None:  # the crutch tips placed wider: the fit follows
         cfg = cfg.replace(crutch=dataclasses.replace(cfg.crutch, tip_lateral=crutch_tip_lateral))
@@ -326,3 +326,17 @@ class Sim:
             plo, phi = self.cfg.healthy_pitch_range
             healthy &= (q["trunk_pitch"] > plo) & (q["trunk_pitch"] < phi)
         return terms, q, healthy
+
+    # ------------------------------------------------------------------ for the single env's MuJoCo surface
+    @property
+    def ctrl(self) -> np.ndarray:
+        """(N, nu) the controls of the last step (MuJoCo's ``data.ctrl``)."""
+        return self._ctrl[:, -1]
+
+    def set_qpos_qvel(self, i: int, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        """Copy i's joint positions and velocities in, derived quantities recomputed; the CoM velocity is zero
+        until the next step, as after a reset."""
+        self.state[i, self.q0:self.q0 + self.model.nq] = qpos
+        self.state[i, self.v0:self.v0 + self.model.nv] = qvel
+        self._compute_derived(np.array([i]))
+        self.com_before[i] = self.com[i]

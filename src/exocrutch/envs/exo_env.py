@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import time
+
 import gymnasium as gym
+import mujoco
 import numpy as np
 from gymnasium import spaces
 
+from exocrutch import model as M
 from exocrutch.envs.config import EnvConfig
-from exocrutch.envs.core import Sim, observation_layout
+from exocrutch.envs.core import STATE_SPEC, Sim, observation_layout
 
 
 #: env_kwargs that set up the batched simulator (``ExoCrutchVectorEnv``), not the task: the single env ignores them
@@ -71,37 +75,108 @@ class ExoCrutchEnv(gym.Env):
 
     ``info`` also has the raw quantities: ``x_velocity``, ``y_position``, ``z_position``, ``trunk_pitch``,
     ``foot_pitch_r/l``, ``crutch_displacement_r/l`` [m], ``crutch_force_r/l`` and ``foot_force_r/l`` [N],
-    ``crutch_load_bw`` [% body weight] and ``unstable`` (MuJoCo diverged: the episode ends).
+    ``crutch_load_bw`` [% body weight] and ``unstable`` (MuJoCo diverged: the episode ends); and, as arrays in
+    actuator order (the action's), ``actuator_torque`` [N·m] (what the motors apply now) and ``joint_velocity``
+    [rad/s] of the actuated joints.
+
+    **The MuJoCo surface** (as Gymnasium's ``MujocoEnv``):
+
+    ======================  ===================================================================================
+    attribute               value
+    ======================  ===================================================================================
+    ``model``               the ``mujoco.MjModel`` that is simulated (edits take effect from the next step)
+    ``data``                a ``mujoco.MjData`` set to the simulator's state after every reset, step and
+                            ``set_state`` (``mj_forward``: positions, contacts, sensors, ``ctrl`` of the step);
+                            a mirror: write the state through ``set_state``, not into ``data``
+    ``dt``                  seconds per step: ``model.opt.timestep · frame_skip``
+    ``frame_skip``          MuJoCo steps per env step
+    ``init_qpos/qvel``      the standing keyframe the resets perturb (``reset_noise_scale``), and zeros
+    ``set_state(qp, qv)``   joint positions (``nq``) and velocities (``nv``); the next step starts there
+    ``state_vector()``      ``concatenate([data.qpos, data.qvel])``
+    ``viewer``              the open viewer: ``mujoco.viewer``'s handle (human) or ``exocrutch.render.Offscreen``
+    ======================  ===================================================================================
+
+    Named sensors (``data.sensor("crutch_r_force").data``): every spring's force ``<spring>_force``, the loads
+    ``foot_r/l_force`` and ``crutch_r/l_force`` [N], ``trunk_orientation`` and ``com_velocity``
+    (``exocrutch.model.SENSORS``).
+
+    **Rendering** (``render_mode``): ``"rgb_array"`` an ``(height, width, 3)`` frame of ``camera``
+    (``"side"`` or ``"front"``, both following the body); ``"depth_array"`` the ``(height, width)`` distance
+    from the camera plane [m]; ``"human"`` MuJoCo's own viewer (``mujoco.viewer.launch_passive``, needs a
+    display), updated at every reset and step and paced to real time. The viewer shows the simulator; its mouse
+    perturbations are not fed back into it.
 
     **Episode end**: the root leaves the height band (``terminate_when_unhealthy``), the physics diverges, or
     the 2000-step time limit of the registration.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 100}
+    metadata = {"render_modes": ["human", "rgb_array", "depth_array"], "render_fps": 100}
 
     def __init__(self, preset: str = "paper", render_mode: str | None = None, width: int = 640, height: int = 480,
                  camera: str = "side", **kwargs):
         self.config = task_config(preset, **kwargs)
         self.sim = Sim(self.config, num_envs=1, num_threads=1)
-        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.sim.dt))}
+        self.model = self.sim.model
+        self.data = mujoco.MjData(self.model)
+        self.frame_skip = self.config.frame_skip
+        self.init_qpos = self.model.key_qpos[self.model.key("stand").id].copy()
+        self.init_qvel = np.zeros(self.model.nv)
+        order = [list(M.JOINTS).index(name) for name in M.LEG_JOINTS + M.ARM_JOINTS][:self.sim.n_act]
+        self._actuated_qvel = np.asarray(self.sim.idx.joint_qvel)[order]
+        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.dt))}
         n = self.sim.n_act
         self.action_space = spaces.Box(-1.0, 1.0, (n,), np.float32)
         self.observation_space = spaces.Box(-np.inf, np.inf, (self.sim.obs_dim,), np.float64)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode={render_mode!r} is not one of {self.metadata['render_modes']}")
+        if camera not in ("side", "front"):
+            raise ValueError(f"camera={camera!r} is not one of 'side', 'front'")
         self.render_mode = render_mode
         self._render_args = (width, height, camera)
-        self._renderer = None
+        self.viewer = None
+        self._last_sync = 0.0
+
+    @property
+    def dt(self) -> float:
+        return float(self.sim.dt)
 
     @property
     def observation_layout(self):
         return observation_layout(self.sim.n_act, self.sim.ref is not None)
 
+    # ------------------------------------------------------------------ the MuJoCo state
+    def set_state(self, qpos, qvel) -> None:
+        """Set the joint positions ``qpos`` (``model.nq``) and velocities ``qvel`` (``model.nv``); the next step
+        starts from them. Time, controls and the last motor torques stay as they were."""
+        qpos, qvel = np.asarray(qpos, np.float64), np.asarray(qvel, np.float64)
+        if qpos.shape != (self.model.nq,) or qvel.shape != (self.model.nv,):
+            raise ValueError(f"set_state: qpos has shape {qpos.shape} and qvel {qvel.shape}; expected "
+                             f"({self.model.nq},) and ({self.model.nv},)")
+        self.sim.set_qpos_qvel(0, qpos, qvel)
+        self._sync_data()
+
+    def state_vector(self) -> np.ndarray:
+        return np.concatenate([self.data.qpos.flat, self.data.qvel.flat])
+
+    def _sync_data(self) -> None:
+        mujoco.mj_setState(self.model, self.data, self.sim.state[0], STATE_SPEC)
+        self.data.ctrl[:] = self.sim.ctrl[0]
+        mujoco.mj_forward(self.model, self.data)
+
+    def _motor_info(self) -> dict:
+        return {"actuator_torque": self.sim.torque[0].copy(),
+                "joint_velocity": self.sim.qvel()[0, self._actuated_qvel].copy()}
+
+    # ------------------------------------------------------------------ Gymnasium API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         self.sim.reset_state(0, self.np_random)
+        self.sim.ctrl[0] = 0.0
+        self._sync_data()
         q = self.sim.quantities()
-        return self.sim.observation()[0], {k: float(v[0]) for k, v in q.items()}
+        if self.render_mode == "human":
+            self.render()
+        return self.sim.observation()[0], {**{k: float(v[0]) for k, v in q.items()}, **self._motor_info()}
 
     def step(self, action):
         a = np.asarray(action, dtype=np.float64)
@@ -111,28 +186,43 @@ class ExoCrutchEnv(gym.Env):
         terms, q, healthy = self.sim.evaluate(a[None])
         if unstable[0]:
             terms = {k: np.zeros(1) for k in terms}
+        self._sync_data()
         reward = float(sum(v[0] for v in terms.values()))
         terminated = bool(unstable[0] or (self.config.terminate_when_unhealthy and not healthy[0]))
-        return self.sim.observation()[0], reward, terminated, False, _info(terms, q, 0, unstable[0])
+        if self.render_mode == "human":
+            self.render()
+        info = {**_info(terms, q, 0, unstable[0]), **self._motor_info()}
+        return self.sim.observation()[0], reward, terminated, False, info
 
     def render(self):
-        if self.render_mode != "rgb_array":
+        """The frame of ``render_mode`` (None for ``"human"``, which updates the viewer window instead)."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; make the env with render_mode='rgb_array', "
+                            "'depth_array' or 'human'")
             return None
-        import mujoco
-
-        from exocrutch.render import Renderer
+        from exocrutch import render as R
 
         width, height, camera = self._render_args
-        if self._renderer is None:
-            self._renderer = Renderer(self.sim.model, height, width)
-            self._render_data = mujoco.MjData(self.sim.model)
-        d = self._render_data
-        mujoco.mj_setState(self.sim.model, d, self.sim.state[0], mujoco.mjtState.mjSTATE_FULLPHYSICS)
-        mujoco.mj_forward(self.sim.model, d)
-        return self._renderer.frame(d, camera)
+        if self.render_mode == "human":
+            if self.viewer is None:
+                self.viewer = R.open_viewer(self.model, self.data)
+            self._show()
+            return None
+        if self.viewer is None:
+            self.viewer = R.offscreen(self.model, self.data, width, height)
+        return self.viewer.rgb(camera) if self.render_mode == "rgb_array" else self.viewer.depth(camera)
+
+    def _show(self) -> None:
+        """Hand ``data`` to the viewer window and wait out the rest of ``dt`` (real time)."""
+        if not self.viewer.is_running():
+            return
+        self.viewer.sync()
+        wait = self.dt - (time.perf_counter() - self._last_sync)
+        if wait > 0:
+            time.sleep(wait)
+        self._last_sync = time.perf_counter()
 
     def close(self):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-
+        if self.viewer is not None:
+            self.viewer.close()
+            self.viewer = None

@@ -260,13 +260,6 @@ def _nanmean(x: np.ndarray) -> float:
 # =============================================================================================
 # recording
 # =============================================================================================
-def actuator_joint_order(n_act: int) -> list[int]:
-    """Indices into ``Sim.idx.joint_qvel`` of the actuated joints, in actuator order."""
-    from exocrutch import model as M
-
-    return [list(M.JOINTS).index(n) for n in M.LEG_JOINTS + M.ARM_JOINTS][:n_act]
-
-
 def rollout(policy, env, seed: int, max_steps: int = EPISODE_STEPS, frame_every: int = 0,
             deterministic: bool = True) -> tuple[Trajectory, list[np.ndarray]]:
     """Run one episode of ``policy`` (``.act(obs, deterministic)``) in ``env`` (an ExoCrutch env, possibly
@@ -275,8 +268,6 @@ def rollout(policy, env, seed: int, max_steps: int = EPISODE_STEPS, frame_every:
     (trajectory, frames)."""
     base = env.unwrapped
     sim = base.sim
-    order = actuator_joint_order(sim.n_act)
-    qv_idx = np.asarray(sim.idx.joint_qvel)[order]
     obs, info0 = env.reset(seed=int(seed))
     frames = [env.render()] if frame_every else []
     keys = ("x_velocity", "x_position", "y_position", "trunk_pitch", "crutch_displacement_r",
@@ -291,8 +282,8 @@ def rollout(policy, env, seed: int, max_steps: int = EPISODE_STEPS, frame_every:
             rec[k].append(info[k])
         rew.append(float(_r))
         rew_crutch.append(float(info.get("reward_crutch_reaction_force", np.nan)))
-        tau.append(np.array(sim.torque[0], np.float64))
-        omega.append(np.array(sim.qvel()[0, qv_idx], np.float64))
+        tau.append(info["actuator_torque"])
+        omega.append(info["joint_velocity"])
         if frame_every and (t + 1) % frame_every == 0:
             frames.append(env.render())
         if term:

@@ -15,8 +15,12 @@ PAPER_WINDOW = 100  # §III: moving average of window 100
 SUCCESS_RETURN = 2000.0  # §III: "a cumulative reward above 2000 results in a controller capable of ..."
 RETURN_COLUMN = "ep_return_mean"
 CRUTCH_TERM = "reward_crutch_reaction_force"
-#: force-like progress columns, used (first found) instead of the reward term when the trainer logs one
-FORCE_COLUMNS = ("crutch_load_bw", "crutch_force_mean", "crutch_force")
+#: force-like progress columns, used (first found) instead of the reward term when the trainer logs one, and
+#: their axis labels
+FORCE_COLUMNS = {"crutch_load_bw": "crutch load, episode mean (% body weight)",
+                 "crutch_force_mean": "crutch force, episode mean (N)", "crutch_force": "crutch force (N)"}
+ITERATION_LABEL = "PPO iteration"
+RETURN_LABEL = "episode return (sum of rewards, unitless)"
 
 
 def moving_average(y, window: int = PAPER_WINDOW) -> np.ndarray:
@@ -112,11 +116,11 @@ def plot_returns(sweep_dir: str | Path, out: str | Path, window: int = PAPER_WIN
         ax.axhline(SUCCESS_RETURN, color="0.4", ls="--", lw=0.8, label="2000 (§III)")
         win = max(1, min(window, len(x)))
         ax.set_title(f"{label(w)}  (moving average, window {win})", fontsize=10)
-        ax.set_ylabel("cumulative reward")
+        ax.set_ylabel(RETURN_LABEL)
         ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="lower right")
     for ax in axes[-2:]:
-        ax.set_xlabel("iteration")
-    axes[0].legend(fontsize=8, loc="lower right")
+        ax.set_xlabel(ITERATION_LABEL)
     fig.suptitle("Average cumulative return during training (cf. Fig. 4)")
     fig.tight_layout()
     return _save(plt, fig, out)
@@ -126,9 +130,9 @@ def crutch_series(prog: dict[str, np.ndarray], weight: float) -> tuple[np.ndarra
     """Per-iteration crutch load series of one run and its y label. A force column if the trainer logs one;
     else the episode sum of ``reward_crutch_reaction_force`` turned into the §III cost per step at
     w = 4e4 (``−r · 4e4 / w / episode length``), undefined for the baseline (w = 0: the term is 0)."""
-    for c in FORCE_COLUMNS:
+    for c, axis_label in FORCE_COLUMNS.items():
         if c in prog:
-            return prog[c], c
+            return prog[c], axis_label
     if CRUTCH_TERM not in prog or weight == 0:
         return None, ""
     length = prog.get("ep_length_mean")
@@ -136,7 +140,7 @@ def crutch_series(prog: dict[str, np.ndarray], weight: float) -> tuple[np.ndarra
         y = -prog[CRUTCH_TERM] * (4e4 / weight)
         if length is not None:
             y = y / length
-    return y, "crutch cost per step at w = 4e4"
+    return y, "crutch cost per step, 4·10⁴ (d_r² + d_l²), d in m"
 
 
 def plot_crutch(sweep_dir: str | Path, out: str | Path, window: int = PAPER_WINDOW,
@@ -163,7 +167,7 @@ def plot_crutch(sweep_dir: str | Path, out: str | Path, window: int = PAPER_WIND
         x, m, s = seed_band(curves, window)
         ax.plot(x, m, color=f"C{i}", lw=1.5, label=label(w))
         ax.fill_between(x, m - s, m + s, color=f"C{i}", alpha=0.2, lw=0)
-    ax.set_xlabel("iteration")
+    ax.set_xlabel(ITERATION_LABEL)
     ax.set_ylabel(ylabel or "crutch load")
     title = "Crutch reaction during training"
     if missing:

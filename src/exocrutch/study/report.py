@@ -12,7 +12,7 @@ from typing import Any
 
 from .evaluate import TABLE_V, read_evaluation
 from .sweep import load_manifest, sweep_runs
-from .table import EXTRA, TABLE_V_FMT, label, make_table
+from .table import EXTRA, TABLE_V_FMT, label, make_table, mean_std_text, notes, reduction_text
 
 CSS = """body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
 table{border-collapse:collapse;margin:1em 0;font-size:0.9em}th,td{border:1px solid #bbb;padding:4px 8px;
@@ -25,20 +25,16 @@ def img_tag(path: Path, alt: str) -> str:
     return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">'
 
 
-def _cell(m: float, s: float, f: str) -> str:
-    return "–" if m is None or not math.isfinite(m) else f"{f.format(m)} ± {f.format(s)}"
-
-
 def rows_to_html(rows: list[dict[str, Any]]) -> str:
-    head = ["Experiment", "Seeds"] + [h for _, h in TABLE_V] + ["Crutch cost reduction (%) [95% CI]"]
+    head = (["Experiment", "Seeds (n)", "Iterations"] + [h for _, h in TABLE_V]
+            + ["Crutch cost reduction (%) [95% CI]"])
     out = ["<table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in head) + "</tr>"]
     for r in rows:
-        red = "–" if r["weight"] == 0 or not math.isfinite(r["cost_reduction_pct"]) else (
-            f"{r['cost_reduction_pct']:.1f} [{r['cost_reduction_lo']:.1f}, {r['cost_reduction_hi']:.1f}]")
-        cells = [r["experiment"], str(r["seeds"])] + [
-            _cell(r[f"{k}_mean"], r[f"{k}_std"], TABLE_V_FMT[k]) for k, _ in TABLE_V] + [red]
+        cells = [r["experiment"], str(r["seeds"]), r["iterations"]] + [
+            mean_std_text(r[f"{k}_mean"], r[f"{k}_std"], TABLE_V_FMT[k]) for k, _ in TABLE_V] + [reduction_text(r)]
         out.append("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in cells) + "</tr>")
     out.append("</table>")
+    out += [f"<p class='note'>{html.escape(n)}</p>" for n in notes(rows)]
     paper = [r for r in rows if math.isfinite(r.get("paper_crutch_cost", float("nan")))]
     if paper:
         out.append("<p class='note'>The paper's Table V:</p><table><tr>" + "".join(
@@ -51,7 +47,7 @@ def rows_to_html(rows: list[dict[str, Any]]) -> str:
         f"<th>{html.escape(h)}</th>" for h in ["Experiment"] + [h for _, h, _ in EXTRA]) + "</tr>")
     for r in rows:
         out.append("<tr>" + f"<td>{html.escape(r['experiment'])}</td>" + "".join(
-            f"<td>{_cell(r[f'{k}_mean'], r[f'{k}_std'], f)}</td>" for k, _, f in EXTRA) + "</tr>")
+            f"<td>{mean_std_text(r[f'{k}_mean'], r[f'{k}_std'], f)}</td>" for k, _, f in EXTRA) + "</tr>")
     out.append("</table>")
     return "\n".join(out)
 

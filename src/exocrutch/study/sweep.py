@@ -3,9 +3,14 @@
 Layout of a sweep folder::
 
     SWEEP/sweep.json            manifest: the grid, every run's folder and status
-    SWEEP/w0-s0/ ...            one trainer run folder per (weight, seed): config.yaml, progress.csv,
-    SWEEP/w10000-s0/ ...        checkpoints/, policy.pt (finished), error.txt (last attempt crashed)
-    SWEEP/logs/w0-s0.log        the run's stdout/stderr; logs/<run>.result.json its last outcome
+    SWEEP/w0-s0/ ...            one trainer run folder per (weight, seed): config.yaml, progress.csv, tb/
+    SWEEP/w10000-s0/ ...        (TensorBoard), checkpoints/, policy.pt (finished), error.txt (last attempt crashed)
+    SWEEP/logs/w0-s0.log        the run's stdout/stderr, a line per iteration; logs/<run>.result.json its outcome
+
+While it runs, one progress bar counts the iterations of all runs to do (read from their progress.csv) and
+shows each running run's iteration and latest mean episode return.
+
+``table``, ``plot`` and ``report`` also take a single run folder (no sweep.json): a sweep of that one run.
 
 Runs execute in separate processes (``jobs`` at a time) or as Ray tasks (``ray_address``).  A run that
 crashes (exception or dead process) is reported and the others go on; running the sweep again skips
@@ -35,8 +40,9 @@ MANIFEST = "sweep.json"
 #: ``small=True``: a budget that finishes in seconds (smoke tests, CI); user overrides still win
 SMALL_BUDGET = {"total_iterations": 3, "num_envs": 1, "num_steps": 256, "minibatch_size": 64,
                 "update_epochs": 2, "checkpoint_every": 1}
-#: sweep runs are quiet: parallel tqdm bars would interleave (both fields may change on resume)
-SWEEP_DEFAULTS = {"progress_bar": False, "tensorboard": False}
+#: sweep runs draw no bar of their own (parallel bars would interleave; the sweep draws one for all), and log
+#: to TensorBoard (``tensorboard --logdir SWEEP``); both fields may change on resume
+SWEEP_DEFAULTS = {"progress_bar": False, "tensorboard": True}
 
 
 class SweepError(ValueError):
@@ -104,9 +110,20 @@ def validate(spec: SweepSpec) -> None:
         if cfg.env_id == "ExoCrutch-v0":  # bad env options: fail before any run
             from exocrutch.envs.exo_env import task_config
 
-            task_config(**cfg.env_kwargs)
+            _check_model_files(task_config(**cfg.env_kwargs))
     except Exception as e:  # noqa: BLE001 - ConfigError & co.
         raise SweepError(str(e).splitlines()[0] if str(e) else type(e).__name__) from None
+
+
+def _check_model_files(env_cfg) -> None:
+    """The subject URDF or compiled XML the runs would load exists and is one (ModelError otherwise)."""
+    from exocrutch import model as M
+
+    if env_cfg.xml_file is not None:
+        if not Path(env_cfg.xml_file).is_file():
+            raise M.ModelError(f"{env_cfg.xml_file}: model XML not found")
+    elif env_cfg.urdf is not None:
+        M.check_subject(env_cfg.urdf)
 
 
 # =============================================================================================
@@ -153,7 +170,7 @@ def run_job(job: dict[str, Any], redirect: bool = True) -> dict[str, Any]:
             res["restarted"] = True
         resume = state == "resumable"
         res["resumed"] = resume
-        train(cfg, run_dir, resume=resume)
+        train(cfg, run_dir, resume=resume, callback=_log_iteration(cfg.total_iterations))
         (run_dir / "error.txt").unlink(missing_ok=True)
         res["status"] = "done"
     except BaseException as e:  # noqa: BLE001 - report every crash, KeyboardInterrupt included
@@ -173,6 +190,14 @@ def run_job(job: dict[str, Any], redirect: bool = True) -> dict[str, Any]:
     return res
 
 
+def _log_iteration(total: int) -> Callable[[int, dict], None]:
+    """The trainer callback that prints one line per iteration (into the run's log)."""
+    def log(iteration: int, row: dict) -> None:
+        print(f"iteration {iteration}/{total}: mean episode return {row.get('ep_return_mean', float('nan')):.1f}, "
+              f"{row.get('episodes', 0)} episodes, {row.get('sps', float('nan')):.0f} steps/s", flush=True)
+    return log
+
+
 def _write_result(log_dir: Path, res: dict) -> None:
     from exocrutch.ppo.files import atomic_write
 
@@ -187,13 +212,39 @@ def _child(job: dict[str, Any]) -> None:  # multiprocessing target
 # manifest
 # =============================================================================================
 def load_manifest(sweep_dir: str | Path) -> dict[str, Any]:
+    """The sweep's manifest; for a single run folder (config.yaml, no sweep.json) a manifest of that one run."""
+    if not Path(sweep_dir).is_dir():
+        raise SweepError(f"sweep folder not found: {sweep_dir}")
     p = Path(sweep_dir) / MANIFEST
+    if not p.is_file() and (Path(sweep_dir) / "config.yaml").is_file():
+        return single_run_manifest(Path(sweep_dir))
     if not p.is_file():
-        raise SweepError(f"{sweep_dir}: no {MANIFEST} (not a sweep folder)")
+        raise SweepError(f"{sweep_dir}: no {MANIFEST} and no config.yaml (neither a sweep nor a run folder)")
     try:
         return json.loads(p.read_text())
     except json.JSONDecodeError as e:
         raise SweepError(f"{p} is not valid JSON ({e.msg})") from None
+
+
+def single_run_manifest(run_dir: Path) -> dict[str, Any]:
+    """A one-run manifest for a trainer run folder: its weight and seed from its config.yaml."""
+    import yaml
+
+    try:
+        cfg = yaml.safe_load((run_dir / "config.yaml").read_text()) or {}
+    except yaml.YAMLError as e:
+        raise SweepError(f"{run_dir / 'config.yaml'} is not valid YAML: {str(e).splitlines()[0]}") from None
+    kwargs = dict(cfg.get("env_kwargs") or {})
+    weight = kwargs.get(W_KEY)
+    if weight is None:  # the environment preset's own weight
+        from exocrutch.envs import EnvConfig
+
+        weight = getattr(EnvConfig.from_preset(kwargs.get("preset", "paper")), W_KEY)
+    seed = int(cfg.get("seed", 0))
+    status = "done" if (run_dir / "policy.pt").is_file() else "pending"
+    return {"grid": {"run": str(run_dir)}, "weights": [float(weight)], "seeds": [seed],
+            "runs": [{"name": run_dir.resolve().name, "weight": float(weight), "seed": seed, "dir": ".",
+                      "status": status}]}
 
 
 def save_manifest(sweep_dir: Path, manifest: dict) -> None:
@@ -205,9 +256,13 @@ def save_manifest(sweep_dir: Path, manifest: dict) -> None:
 
 def _init_manifest(spec: SweepSpec, jobs: list[dict]) -> dict:
     root = Path(spec.sweep_dir)
-    try:
-        man = load_manifest(root)
-    except SweepError:
+    man = None
+    if (root / MANIFEST).is_file():  # a broken manifest starts over (the run folders say what is done)
+        try:
+            man = load_manifest(root)
+        except SweepError:
+            pass
+    if man is None:
         man = {"created": datetime.now(timezone.utc).isoformat(), "runs": []}
     grid = asdict(spec)
     grid.pop("sweep_dir")
@@ -260,24 +315,19 @@ def run_sweep(spec: SweepSpec, jobs: int | None = None, ray_address: str | None 
         echo(f"{n_skip} of {len(all_jobs)} runs already finished: skipped")
     jobs = max(1, jobs or os.cpu_count() or 1)
     ray_started = _ray_connect(ray_address, jobs) if (ray_address and todo) else False
-
-    bar = None
-    if progress and todo:
-        from tqdm.auto import tqdm
-        bar = tqdm(total=len(todo), desc="sweep", unit="run", dynamic_ncols=True)
+    bar = IterationBar(todo, enabled=progress and bool(todo))
 
     def started(name: str) -> None:
         for r in man["runs"]:
             if r["name"] == name:
                 r["status"] = "running"
         save_manifest(root, man)
+        bar.start(name)
 
     def finished(res: dict) -> None:
         _record(man, res)
         save_manifest(root, man)
-        if bar is not None:
-            bar.update(1)
-            bar.set_postfix_str(f"{res['name']}: {res['status']}")
+        bar.finish(res["name"])
         if res["status"] == "failed":
             echo(f"run {res['name']} failed: {res.get('error')}")
 
@@ -285,12 +335,11 @@ def run_sweep(spec: SweepSpec, jobs: int | None = None, ray_address: str | None 
         if not todo:
             pass
         elif ray_address:
-            _run_ray(todo, started, finished)
+            _run_ray(todo, started, finished, bar.poll)
         else:
-            _run_processes(todo, jobs, started, finished)
+            _run_processes(todo, jobs, started, finished, bar.poll)
     finally:
-        if bar is not None:
-            bar.close()
+        bar.close()
         save_manifest(root, man)
         if ray_started:
             import ray
@@ -299,7 +348,82 @@ def run_sweep(spec: SweepSpec, jobs: int | None = None, ray_address: str | None 
     return man
 
 
-def _run_processes(todo: list[dict], jobs: int, started, finished) -> None:
+def last_progress(run_dir: Path) -> dict[str, str] | None:
+    """The last row of a run's progress.csv (header and last line only: the file grows while the run trains);
+    None if there is none yet or the last line is still being written."""
+    try:
+        with (Path(run_dir) / "progress.csv").open("rb") as f:
+            header = f.readline().decode().strip().split(",")
+            f.seek(0, os.SEEK_END)
+            f.seek(max(0, f.tell() - 16384))
+            lines = f.read().decode(errors="replace").strip().splitlines()
+    except OSError:
+        return None
+    last = lines[-1].split(",") if lines else []
+    if len(last) != len(header) or last == header:
+        return None
+    return dict(zip(header, last))
+
+
+class IterationBar:
+    """One tqdm bar over the PPO iterations of every run to do, read from their progress.csv (the runs train in
+    other processes); its postfix names each running run's iteration and latest mean episode return."""
+
+    def __init__(self, jobs: list[dict[str, Any]], enabled: bool = True, every_s: float = 1.0):
+        self.dirs = {j["name"]: Path(j["run_dir"]) for j in jobs}
+        self.done = {name: self._iteration(d) for name, d in self.dirs.items()}  # resumed runs: where they are
+        self.returns: dict[str, str] = {}
+        self.running: list[str] = []
+        self.every_s, self._last = every_s, 0.0
+        self.bar = None
+        if enabled:
+            from tqdm.auto import tqdm
+
+            total = sum(build_run_config(j).total_iterations for j in jobs)
+            self.bar = tqdm(total=total, initial=sum(self.done.values()), desc="sweep", unit="it",
+                            dynamic_ncols=True)
+
+    def _iteration(self, run_dir: Path) -> int:
+        row = last_progress(run_dir)
+        try:
+            return int(float(row["iteration"])) if row else 0
+        except (KeyError, ValueError):
+            return 0
+
+    def start(self, name: str) -> None:
+        self.running.append(name)
+
+    def finish(self, name: str) -> None:
+        self.poll(force=True)
+        if name in self.running:
+            self.running.remove(name)
+        self._draw()
+
+    def poll(self, force: bool = False) -> None:
+        if self.bar is None or (not force and time.monotonic() - self._last < self.every_s):
+            return
+        self._last = time.monotonic()
+        for name in self.running:
+            row = last_progress(self.dirs[name])
+            if row:
+                self.done[name] = self._iteration(self.dirs[name])
+                ret = row.get("ep_return_mean", "nan")
+                self.returns[name] = f"it {self.done[name]} return {float(ret):.0f}" if ret != "nan" else \
+                    f"it {self.done[name]}"
+        self._draw()
+
+    def _draw(self) -> None:
+        if self.bar is None:
+            return
+        self.bar.update(sum(self.done.values()) - self.bar.n)
+        self.bar.set_postfix_str(" | ".join(f"{n}: {self.returns[n]}" for n in self.running if n in self.returns))
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _run_processes(todo: list[dict], jobs: int, started, finished, tick=lambda: None) -> None:
     """At most ``jobs`` spawned processes at a time, one per run; a process that dies without a result
     (segfault, kill -9, out of memory) counts as a failed run."""
     import multiprocessing as mp
@@ -318,6 +442,7 @@ def _run_processes(todo: list[dict], jobs: int, started, finished) -> None:
                 running[job["name"]] = (p, job)
                 started(job["name"])
             time.sleep(0.1)
+            tick()
             for name in list(running):
                 p, job = running[name]
                 if p.is_alive():
@@ -368,7 +493,7 @@ def _ray_connect(address: str, jobs: int) -> bool:
     return True
 
 
-def _run_ray(todo: list[dict], started, finished) -> None:
+def _run_ray(todo: list[dict], started, finished, tick=lambda: None) -> None:
     """One Ray task (1 CPU) per run. The sweep folder must be visible to every node at the same path, and
     exocrutch installed there."""
     import ray
@@ -380,7 +505,8 @@ def _run_ray(todo: list[dict], started, finished) -> None:
         started(job["name"])
     pending = list(refs)
     while pending:
-        done, pending = ray.wait(pending, num_returns=1)
+        done, pending = ray.wait(pending, num_returns=1, timeout=1.0)
+        tick()
         for ref in done:
             job = refs[ref]
             try:

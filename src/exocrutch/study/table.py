@@ -42,13 +42,16 @@ def reduction(base: Sequence[float], treat: Sequence[float]) -> float:
 def bootstrap_reduction(base: Sequence[float], treat: Sequence[float], n_boot: int = 10_000, seed: int = 0,
                         level: float = 0.95) -> tuple[float, float, float]:
     """(point estimate, lower, upper) of :func:`reduction` with a percentile bootstrap: the seeds of each
-    group are resampled with replacement independently (numpy ``default_rng(seed)``)."""
+    group are resampled with replacement independently (numpy ``default_rng(seed)``). With a single seed in
+    either group there is nothing to resample: the interval is (NaN, NaN)."""
     base = np.asarray(base, np.float64)
     treat = np.asarray(treat, np.float64)
     base, treat = base[np.isfinite(base)], treat[np.isfinite(treat)]
     if base.size == 0 or treat.size == 0:
         return float("nan"), float("nan"), float("nan")
     point = reduction(base, treat)
+    if base.size < 2 or treat.size < 2:
+        return point, float("nan"), float("nan")
     rng = np.random.default_rng(seed)
     mb = base[rng.integers(0, base.size, (n_boot, base.size))].mean(1)
     mt = treat[rng.integers(0, treat.size, (n_boot, treat.size))].mean(1)
@@ -83,16 +86,26 @@ def collect(sweep_dir: str | Path, evaluate_missing: bool = True, episodes: int 
         if ev is None:
             continue
         m = {k: (float("nan") if v is None else float(v)) for k, v in ev["metrics"].items()}
-        out.setdefault(float(r["weight"]), []).append({"seed": r["seed"], "metrics": m, "run": r["name"]})
+        out.setdefault(float(r["weight"]), []).append({"seed": r["seed"], "metrics": m, "run": r["name"],
+                                                       "iteration": ev.get("policy_iteration")})
     return dict(sorted(out.items()))
 
 
 def _ms(vals: list[float]) -> tuple[float, float]:
+    """Mean and sample std of the finite values; the std of a single value is NaN (undefined), not 0."""
     v = np.asarray(vals, np.float64)
     v = v[np.isfinite(v)]
     if v.size == 0:
         return float("nan"), float("nan")
-    return float(v.mean()), float(v.std(ddof=1)) if v.size > 1 else 0.0
+    return float(v.mean()), float(v.std(ddof=1)) if v.size > 1 else float("nan")
+
+
+def iterations_text(entries: list[dict]) -> str:
+    """The PPO iterations the policies of a row were trained for: "900", or "600–900" if they differ."""
+    its = sorted({int(e["iteration"]) for e in entries if e.get("iteration") is not None})
+    if not its:
+        return "?"
+    return str(its[0]) if len(its) == 1 else f"{its[0]}–{its[-1]}"
 
 
 def label(weight: float) -> str:
@@ -110,7 +123,8 @@ def build_rows(groups: dict[float, list[dict]], n_boot: int = 10_000, seed: int 
     keys = [k for k, _ in TABLE_V] + [k for k, _, _ in EXTRA]
     for w, entries in groups.items():
         row: dict[str, Any] = {"weight": w, "experiment": label(w), "seeds": len(entries),
-                               "seed_list": " ".join(str(e["seed"]) for e in entries)}
+                               "seed_list": " ".join(str(e["seed"]) for e in entries),
+                               "iterations": iterations_text(entries)}
         for k in keys:
             row[f"{k}_mean"], row[f"{k}_std"] = _ms([e["metrics"].get(k, float("nan")) for e in entries])
         if base_costs is not None and w != 0.0:
@@ -130,21 +144,44 @@ def _fmt(x: float, f: str) -> str:
     return "–" if x is None or not math.isfinite(x) else f.format(x)
 
 
+def mean_std_text(m: float, s: float, f: str) -> str:
+    """"1.234 ± 0.056"; just the mean where the std is undefined (one seed); "–" without a value."""
+    if m is None or not math.isfinite(m):
+        return "–"
+    return f.format(m) if s is None or not math.isfinite(s) else f"{f.format(m)} ± {f.format(s)}"
+
+
 def _pm(row: dict, k: str, f: str) -> str:
-    m, s = row[f"{k}_mean"], row[f"{k}_std"]
-    return "–" if not math.isfinite(m) else f"{f.format(m)} ± {f.format(s)}"
+    return mean_std_text(row[f"{k}_mean"], row[f"{k}_std"], f)
+
+
+def reduction_text(row: dict) -> str:
+    """"63.7 [48.6, 73.0]", or the point estimate alone where one seed per group leaves no interval."""
+    if row["weight"] == 0 or not math.isfinite(row["cost_reduction_pct"]):
+        return "–"
+    point = _fmt(row["cost_reduction_pct"], "{:.1f}")
+    if not math.isfinite(row["cost_reduction_lo"]):
+        return f"{point} (no interval: n = 1)"
+    return f"{point} [{_fmt(row['cost_reduction_lo'], '{:.1f}')}, {_fmt(row['cost_reduction_hi'], '{:.1f}')}]"
+
+
+def notes(rows: list[dict[str, Any]]) -> list[str]:
+    """What the reader needs to read the numbers: n, and the training length."""
+    out = ["n = seeds per row (mean ± sample std over them); Iterations = PPO iterations the policies trained."]
+    if any(r["seeds"] == 1 for r in rows):
+        out.append("With n = 1 a row is one policy: no std and no interval.")
+    return out
 
 
 def to_markdown(rows: list[dict[str, Any]], extended: bool = True) -> str:
-    head = ["Experiment", "Seeds"] + [h for _, h in TABLE_V] + ["Crutch cost reduction vs baseline (%) [95% CI]"]
+    head = (["Experiment", "Seeds (n)", "Iterations"] + [h for _, h in TABLE_V]
+            + ["Crutch cost reduction vs baseline (%) [95% CI]"])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
-        red = ("–" if r["weight"] == 0 else
-               f"{_fmt(r['cost_reduction_pct'], '{:.1f}')} [{_fmt(r['cost_reduction_lo'], '{:.1f}')}, "
-               f"{_fmt(r['cost_reduction_hi'], '{:.1f}')}]")
-        cells = [r["experiment"], str(r["seeds"])] + [_pm(r, k, TABLE_V_FMT[k]) for k, _ in TABLE_V] + [red]
+        cells = ([r["experiment"], str(r["seeds"]), r["iterations"]]
+                 + [_pm(r, k, TABLE_V_FMT[k]) for k, _ in TABLE_V] + [reduction_text(r)])
         lines.append("| " + " | ".join(cells) + " |")
-    text = "\n".join(lines)
+    text = "\n".join(lines + [""] + notes(rows))
     paper = ["", "Paper (Table V): " + "; ".join(
         f"{label(r['weight'])}: " + ", ".join(_fmt(r[f"paper_{k}"], TABLE_V_FMT[k]) for k, _ in TABLE_V)
         for r in rows if math.isfinite(r["paper_crutch_cost"]))]

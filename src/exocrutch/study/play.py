@@ -1,0 +1,106 @@
+"""``exocrutch play RUN``: watch a trained policy walk, with its loads shown (RL Zoo's ``enjoy``).
+
+Live, in MuJoCo's viewer (``render_mode="human"``; needs a display): episodes one after another until
+``seconds`` of simulated time have passed or the window is closed. Headless, with ``video``: one episode
+rendered offscreen to an MP4. Either way each frame carries the time and the loads the model's sensors read
+(``crutch_r_force`` ...), in newtons and in % of body weight, and the CoM speed.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from .evaluate import EVAL_SEED_BASE, EvaluationError, check_run, make_eval_env
+
+#: (label, sensor) of the loads shown on every frame
+LOADS = (("crutch R", "crutch_r_force"), ("crutch L", "crutch_l_force"), ("foot R", "foot_r_force"),
+         ("foot L", "foot_l_force"))
+CORNER = mujoco.mjtGridPos.mjGRID_TOPLEFT
+
+
+def loads_text(data: mujoco.MjData, body_weight: float) -> tuple[str, str]:
+    """(labels, values) columns: time, each load [N] and [% BW] (a spring in tension counts as 0), CoM speed."""
+    labels, values = ["time"], [f"{data.time:.2f} s"]
+    for label, sensor in LOADS:
+        force = max(float(data.sensor(sensor).data[0]), 0.0)
+        labels.append(label)
+        values.append(f"{force:5.0f} N  {100 * force / body_weight:4.0f} % BW")
+    labels.append("CoM speed")
+    values.append(f"{data.sensor('com_velocity').data[0]:+.2f} m/s")
+    return "\n".join(labels), "\n".join(values)
+
+
+def _policy(run_dir: Path):
+    from exocrutch.ppo import load_policy
+
+    try:
+        return load_policy(run_dir / "policy.pt")
+    except Exception as e:  # noqa: BLE001 - CheckpointError and friends: one line
+        raise EvaluationError(f"{run_dir}: {e}") from None
+
+
+def play_live(run_dir: str | Path, seconds: float = 20.0, seed: int = EVAL_SEED_BASE) -> dict[str, Any]:
+    """Episodes (reset seeds ``seed``, ``seed + 1``, ...) in MuJoCo's viewer, paced to real time, until
+    ``seconds`` of simulated time or the window closes. Returns {"steps", "episodes"}."""
+    run_dir = check_run(run_dir)
+    policy = _policy(run_dir)
+    env = make_eval_env(run_dir, render_mode="human")
+    base = env.unwrapped
+    steps = max(1, int(round(seconds / base.dt)))
+    body_weight = float(base.sim.body_weight)
+    episodes, t = 0, 0
+    try:
+        while t < steps:
+            obs, _ = env.reset(seed=seed + episodes)  # opens the viewer at the first reset
+            episodes += 1
+            done = False
+            while not done and t < steps and base.viewer.is_running():
+                obs, _, term, trunc, _ = env.step(policy.act(np.asarray(obs), deterministic=True))
+                base.viewer.set_texts((None, CORNER, *loads_text(base.data, body_weight)))
+                done, t = term or trunc, t + 1
+            if not base.viewer.is_running():
+                break
+    finally:
+        env.close()
+    return {"steps": t, "episodes": episodes}
+
+
+def play_video(run_dir: str | Path, video: str | Path, seconds: float = 20.0, seed: int = EVAL_SEED_BASE,
+               camera: str = "side", width: int = 640, height: int = 480, fps: int = 25) -> dict[str, Any]:
+    """One episode rendered offscreen (``fps`` frames per simulated second) with the loads overlaid, written
+    as an H.264 MP4 to ``video``. Returns {"video", "frames", "steps", "fell"}."""
+    from .gait import write_video
+
+    run_dir = check_run(run_dir)
+    policy = _policy(run_dir)
+    probe = make_eval_env(run_dir, 10)
+    dt = float(probe.unwrapped.dt)
+    probe.close()
+    steps = max(1, int(round(seconds / dt)))
+    every = max(1, int(round(1.0 / (fps * dt))))
+    env = make_eval_env(run_dir, steps, render_mode="rgb_array", width=width, height=height, camera=camera)
+    base = env.unwrapped
+    body_weight = float(base.sim.body_weight)
+    frames, fell, t = [], False, 0
+    try:
+        obs, _ = env.reset(seed=seed)
+        env.render()  # opens the offscreen renderer (base.viewer)
+        for t in range(1, steps + 1):
+            obs, _, term, trunc, _ = env.step(policy.act(np.asarray(obs), deterministic=True))
+            done = term or trunc
+            if t % every == 0 or done:
+                base.viewer.set_overlay(CORNER, *loads_text(base.data, body_weight))
+                frames.append(env.render())
+            if done:
+                fell = bool(term)
+                break
+    finally:
+        env.close()
+    video = Path(video)
+    video.parent.mkdir(parents=True, exist_ok=True)
+    write_video(video, frames, fps)
+    return {"video": video, "frames": len(frames), "steps": t, "fell": fell}

@@ -1,0 +1,259 @@
+"""The command line as a user meets it: every command walked through its bad inputs (one line, exit 2, nothing
+written), ``play`` live and to a video, a single run folder for table/plot/report, the sweep's progress, and
+MUJOCO_GL left alone by the import and picked when rendering starts."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from exocrutch.cli import main
+
+TINY = ["--set", "num_steps=128", "--set", "minibatch_size=64", "--set", "update_epochs=1",
+        "--set", "env_kwargs.preset=tuned"]
+
+
+def cli(args, capsys) -> tuple[int, str, str]:
+    """Run the console script's ``main`` in this process: (exit status, stdout, stderr)."""
+    try:
+        main([str(a) for a in args])
+        code = 0
+    except SystemExit as e:
+        code = e.code if isinstance(e.code, int) else 1
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.fixture(scope="module")
+def sweep(tmp_path_factory):
+    """A one-run sweep (baseline, seed 0, 3 tiny iterations) made by the CLI in a subprocess (as a user runs
+    it), and its stderr: the progress bar."""
+    root = tmp_path_factory.mktemp("cli") / "sweep"
+    r = subprocess.run([sys.executable, "-m", "exocrutch.cli", "sweep", str(root), "--weights", "0", "--seeds", "0",
+                        "--small", "--jobs", "1", *TINY], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    return root, r.stderr
+
+
+def snapshot(*roots: Path) -> dict[str, int]:
+    return {str(p): p.stat().st_mtime_ns for root in roots for p in Path(root).rglob("*")}
+
+
+def test_every_command_refuses_bad_input_in_one_line(sweep, tmp_path, capsys, monkeypatch):
+    root, _ = sweep
+    run = root / "w0-s0"
+    nope = tmp_path / "nope"
+    half = tmp_path / "half"  # a run folder that never finished: config.yaml, nothing else
+    half.mkdir()
+    (half / "config.yaml").write_text("seed: 0\n")
+    bare = tmp_path / "bare"
+    bare.mkdir()
+    broken = tmp_path / "broken.urdf"
+    broken.write_text("<robot><link")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    out = tmp_path / "out"  # no case may create it
+    cases = [
+        # usage errors: unknown command / option, a value of the wrong type, a missing argument
+        (["bogus"], "No such command 'bogus'"),
+        (["train", "--seed", "abc"], "--seed 'abc'"),
+        (["train", "--nope"], "No such option: --nope"),
+        (["render"], "Missing argument 'run'"),
+        # model
+        (["model", "--urdf", nope / "x.urdf"], "subject URDF not found"),
+        (["model", "--urdf", "humanSubject09.urdf"], "bundled subject: humanSubject01_48dof.urdf"),
+        (["model", "--urdf", broken], "malformed URDF"),
+        (["model", "--stand-seconds", "-1"], "--stand-seconds -1 must be >= 0"),
+        (["model", "--out", out / "m.txt"], "must end in .xml"),
+        (["model", "--out", tmp_path], "is a folder"),
+        (["model", "--image", out / "m.bmp"], "must end in .png or .jpg"),
+        # train
+        (["train", "--preset", "nope", "--run-dir", out], "unknown preset 'nope'"),
+        (["train", "--set", "no_such_field=1", "--run-dir", out], "unknown config field"),
+        (["train", "--set", "seed", "--run-dir", out], "must look like key=value"),
+        (["train", "--set", "env_kwargs.urdf=missing.urdf", "--run-dir", out], "missing.urdf: subject URDF not found"),
+        (["train", "--set", "env_kwargs.xml_file=missing.xml", "--run-dir", out], "missing.xml: model XML not found"),
+        (["train", "--set", "env_kwargs.w_walkk=1", "--run-dir", out], "unknown environment option"),
+        (["train", "--w-crutch", "-1", "--run-dir", out], "--w-crutch -1 must be >= 0"),
+        (["train", "--resume", nope], "run folder not found"),
+        (["train", "--run-dir", run], "already exists"),
+        # export
+        (["export", nope, "--onnx", out / "p.onnx"], "no policy.pt"),
+        (["export", run, "--onnx", out / "p.txt"], "must end in .onnx"),
+        # sweep
+        (["sweep", out, "--weights", "0,abc"], "not a comma-separated list"),
+        (["sweep", out, "--weights", "-1"], "weights must be >= 0"),
+        (["sweep", out, "--weights", "0,0"], "must not repeat"),
+        (["sweep", out, "--seeds", "1.5"], "must be integers"),
+        (["sweep", out, "--jobs", "0"], "--jobs must be >= 1"),
+        (["sweep", out, "--set", "no_such_field=1"], "unknown config field"),
+        (["sweep", out, "--preset", "nope"], "unknown preset"),
+        (["sweep", out, "--env-preset", "nope"], "unknown preset 'nope'"),
+        (["sweep", out, "--set", "env_kwargs.w_walkk=1"], "unknown environment option"),
+        (["sweep", out, "--set", "env_kwargs.urdf=missing.urdf"], "missing.urdf: subject URDF not found"),
+        # evaluate
+        (["evaluate", nope], "run folder not found"),
+        (["evaluate", half], "no policy.pt"),
+        (["evaluate", run, "--episodes", "0"], "--episodes 0 must be >= 1"),
+        (["evaluate", run, "--seeds", "a,b"], "not a comma-separated list"),
+        (["evaluate", run, "--weight", "-1"], "--weight -1 must be >= 0"),
+        # table
+        (["table", nope], "sweep folder not found"),
+        (["table", bare], "neither a sweep nor a run folder"),
+        (["table", root, "--weights", "5e4"], "unknown weight"),
+        (["table", root, "--boot", "0"], "--boot 0 must be >= 1"),
+        (["table", half], "no finished run"),
+        # plot
+        (["plot", nope], "sweep folder not found"),
+        (["plot", half], "no run has a progress.csv"),
+        (["plot", root, "--weights", "5e4"], "unknown weight"),
+        (["plot", root, "--window", "0"], "--window 0 must be >= 1"),
+        # render
+        (["render", nope], "run folder not found"),
+        (["render", half], "no policy.pt"),
+        (["render", root, "--weight", "3e4"], "unknown weight"),
+        (["render", root, "--seed", "7"], "no run with weight 0 and seed 7"),
+        (["render", run, "--camera", "top"], "--camera 'top': allowed side, front"),
+        (["render", run, "--frames", "0"], "--frames 0 must be >= 1"),
+        (["render", run, "--seconds", "0"], "--seconds 0 must be > 0"),
+        # report
+        (["report", nope], "sweep folder not found"),
+        (["report", half], "no finished run"),
+        (["report", root, "--episodes", "0"], "--episodes 0 must be >= 1"),
+        (["report", root, "--out", out / "r.txt"], "must end in .html"),
+        # play
+        (["play", nope], "run folder not found"),
+        (["play", half], "no policy.pt"),
+        (["play", run, "--camera", "top"], "--camera 'top': allowed side, front"),
+        (["play", run, "--seconds", "0"], "--seconds 0 must be > 0"),
+        (["play", run, "--fps", "0"], "--fps 0 must be >= 1"),
+        (["play", run, "--video", out / "v.avi"], "must end in .mp4"),
+        (["play", run], "needs a display"),  # live, without a display
+    ]
+    before = snapshot(root, tmp_path)
+    for args, words in cases:
+        code, _, err = cli(args, capsys)
+        assert code == 2, (args, err)
+        assert err.startswith("error: ") and err.strip().count("\n") == 0, (args, err)  # one line, no traceback
+        assert words in err, (args, err)
+    assert snapshot(root, tmp_path) == before and not out.exists()  # nothing written
+    commands = {args[0] for args, _ in cases}
+    assert commands >= {"model", "train", "export", "sweep", "evaluate", "table", "plot", "render", "report", "play"}
+
+
+def test_bad_mujoco_gl_is_one_line_and_import_leaves_it_alone(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
+    r = subprocess.run([sys.executable, "-m", "exocrutch.cli", "model"], capture_output=True, text=True,
+                       env={**env, "MUJOCO_GL": "nosuch"})
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "MUJOCO_GL='nosuch'" in r.stderr
+    assert "egl, osmesa, glfw" in r.stderr
+    code = ("import os, exocrutch, exocrutch.envs, exocrutch.render; assert 'MUJOCO_GL' not in os.environ; "
+            "e = exocrutch.envs.ExoCrutchEnv(render_mode='rgb_array', width=64, height=48); e.reset(seed=0); "
+            "f = e.render(); print(e.viewer.backend, f.shape, f.std() > 5)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert r.returncode == 0, r.stderr
+    backend, rest = r.stdout.split(" ", 1)
+    assert backend in ("egl", "osmesa") and rest.strip() == "(48, 64, 3) True"  # picked at the first frame
+
+
+def test_help_lists_every_command(capsys):
+    code, out, _ = cli(["--help"], capsys)
+    assert code == 0
+    for command in ("model", "train", "export", "sweep", "evaluate", "table", "plot", "render", "report", "play"):
+        assert command in out
+
+
+def test_sweep_shows_iterations_and_writes_logs_and_tensorboard(sweep):
+    root, stderr = sweep
+    assert "sweep" in stderr and "3/3" in stderr, stderr  # one bar over all runs' iterations
+    log = (root / "logs" / "w0-s0.log").read_text()
+    assert "iteration 3/3: mean episode return" in log
+    assert list((root / "w0-s0" / "tb").glob("events.out.tfevents.*")), "no TensorBoard log"
+
+
+def test_play_video_shows_the_loads(sweep, tmp_path, capsys):
+    import imageio.v2 as iio2
+
+    root, _ = sweep
+    video = tmp_path / "play.mp4"
+    code, out, err = cli(["play", root, "--video", video, "--seconds", "0.4"], capsys)
+    assert code == 0, err
+    frames = iio2.mimread(video, memtest=False)
+    assert len(frames) == 10 and frames[0].shape == (480, 640, 3) and "10 frames of 40 steps" in out
+    # the loads' text box (dark, top left) over the bright sky, where the top right is sky alone
+    box, sky = frames[-1][10:150, 10:250].mean(), frames[-1][10:150, 450:630].mean()
+    assert box < sky - 30
+
+
+def test_loads_text_reads_the_sensors():
+    from exocrutch.envs import ExoCrutchEnv
+    from exocrutch.study.play import loads_text
+
+    e = ExoCrutchEnv(preset="tuned")
+    e.reset(seed=0)
+    for _ in range(100):
+        e.step(np.zeros(10))
+    labels, values = loads_text(e.data, e.sim.body_weight)
+    assert labels.splitlines() == ["time", "crutch R", "crutch L", "foot R", "foot L", "CoM speed"]
+    crutch_r = e.data.sensor("crutch_r_force").data[0]
+    assert values.splitlines()[0] == "1.00 s"
+    assert values.splitlines()[1].split() == [f"{crutch_r:.0f}", "N", f"{100 * crutch_r / e.sim.body_weight:.0f}",
+                                              "%", "BW"]
+
+
+def test_play_live_drives_mujocos_viewer(sweep, monkeypatch, capsys):
+    """Headless, with a stand-in for mujoco.viewer.launch_passive: the policy plays in the env's own model and
+    data, the viewer is synced every step and shows the loads."""
+    import mujoco.viewer
+
+    root, _ = sweep
+    seen = {"sync": 0, "texts": []}
+
+    class FakeHandle:
+        def is_running(self):
+            return True
+
+        def sync(self):
+            seen["sync"] += 1
+
+        def set_texts(self, texts):
+            seen["texts"].append(texts)
+
+        def close(self):
+            pass
+
+    def launch_passive(model, data, **kw):
+        seen["model"] = model
+        return FakeHandle()
+
+    monkeypatch.setenv("DISPLAY", ":99")
+    monkeypatch.setattr("glfw.init", lambda: True)
+    monkeypatch.setattr(mujoco.viewer, "launch_passive", launch_passive)
+    code, out, err = cli(["play", root, "--seconds", "0.1"], capsys)
+    assert code == 0, err
+    assert "played 10 steps" in out and seen["sync"] >= 11  # a reset and 10 steps
+    _, _, labels, values = seen["texts"][-1]
+    assert "crutch R" in labels and "% BW" in values
+
+
+def test_table_plot_report_take_a_single_run_folder(sweep, tmp_path, capsys):
+    root, _ = sweep
+    run = root / "w0-s0"
+    code, out, err = cli(["table", run, "--episodes", "1", "--steps", "50", "--boot", "100", "--out", tmp_path],
+                         capsys)
+    assert code == 0, err
+    row = next(ln for ln in out.splitlines() if ln.startswith("| No crutch loss"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[1:3] == ["1", "3"]  # n = 1 seed, 3 iterations trained
+    assert "±" not in row and "With n = 1" in out  # no made-up spread
+    code, _, err = cli(["plot", run, "--out", tmp_path], capsys)
+    assert code == 0, err
+    code, _, err = cli(["report", run, "--out", tmp_path / "r.html", "--no-render"], capsys)
+    assert code == 0, err
+    page = (tmp_path / "r.html").read_text()
+    assert "With n = 1" in page and "Iterations" in page
