@@ -208,37 +208,44 @@ def test_loads_text_reads_the_sensors():
 
 def test_play_live_drives_mujocos_viewer(sweep, monkeypatch, capsys):
     """Headless, with a stand-in for mujoco.viewer.launch_passive: the policy plays in the env's own model and
-    data, the viewer is synced every step and shows the loads."""
+    data, the viewer is synced every step and shows the loads as labels of its user scene."""
+    import contextlib
+
     import mujoco.viewer
 
     root, _ = sweep
-    seen = {"sync": 0, "texts": []}
+    seen = {"sync": 0, "labels": []}
 
     class FakeHandle:
+        def __init__(self, model):
+            self.user_scn = mujoco.MjvScene(model, maxgeom=10)
+            self.cam = mujoco.MjvCamera()
+
         def is_running(self):
             return True
 
+        def lock(self):
+            return contextlib.nullcontext()
+
         def sync(self):
             seen["sync"] += 1
-
-        def set_texts(self, texts):
-            seen["texts"].append(texts)
+            seen["labels"].append([self.user_scn.geoms[i].label for i in range(self.user_scn.ngeom)])
 
         def close(self):
             pass
 
     def launch_passive(model, data, **kw):
-        seen["model"] = model
-        return FakeHandle()
+        return FakeHandle(model)
 
     monkeypatch.setenv("DISPLAY", ":99")
     monkeypatch.setattr("glfw.init", lambda: True)
     monkeypatch.setattr(mujoco.viewer, "launch_passive", launch_passive)
     code, out, err = cli(["play", root, "--seconds", "0.1"], capsys)
     assert code == 0, err
-    assert "played 10 steps" in out and seen["sync"] >= 11  # a reset and 10 steps
-    _, _, labels, values = seen["texts"][-1]
-    assert "crutch R" in labels and "% BW" in values
+    assert "played 10 steps" in out and seen["sync"] == 11  # a reset and 10 steps
+    crutches, feet = seen["labels"][-1]
+    assert crutches.startswith("crutch R ") and " L " in crutches and "% BW" in crutches
+    assert feet.startswith("foot R ")
 
 
 def test_table_plot_report_take_a_single_run_folder(sweep, tmp_path, capsys):

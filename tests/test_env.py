@@ -389,11 +389,14 @@ def test_render_depth_array_in_metres():
 
 def test_render_human_opens_mujocos_viewer(monkeypatch):
     """Headless, the viewer itself cannot open: check the wiring with a stand-in for launch_passive."""
+    import mujoco
     import mujoco.viewer
 
     calls = {"launch": [], "sync": 0}
 
     class FakeHandle:
+        cam = mujoco.MjvCamera()
+
         def is_running(self):
             return True
 
@@ -418,6 +421,7 @@ def test_render_human_opens_mujocos_viewer(monkeypatch):
     base = e.unwrapped
     assert calls["launch"] == [(base.model, base.data)]  # once, on the env's own model and data
     assert calls["sync"] == 4 and calls["closed"]  # reset + 3 steps
+    assert FakeHandle.cam.trackbodyid == base.model.body("Pelvis").id  # follows the walker
 
 
 def test_render_human_without_display_is_one_clear_line(monkeypatch):

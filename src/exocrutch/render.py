@@ -11,6 +11,7 @@ without a display, where GLFW's context creation does not fail but every frame d
 from __future__ import annotations
 
 import os
+import threading
 import warnings
 from pathlib import Path
 
@@ -20,7 +21,7 @@ from gymnasium.envs.mujoco.mujoco_rendering import OffScreenViewer
 
 from exocrutch.glbackend import INSTALL_HINT, RenderError, first_line, gl_context, has_display, requested_backend
 
-__all__ = ["Offscreen", "RenderError", "offscreen", "open_viewer", "standing_image"]
+__all__ = ["Offscreen", "RenderError", "ViewerWindow", "offscreen", "open_viewer", "standing_image"]
 
 
 class Offscreen(OffScreenViewer):
@@ -71,10 +72,27 @@ def offscreen(model: mujoco.MjModel, data: mujoco.MjData, width: int, height: in
         raise RenderError(f"rendering failed ({first_line(e)}); {INSTALL_HINT}, or set MUJOCO_GL") from None
 
 
-def open_viewer(model: mujoco.MjModel, data: mujoco.MjData, **kwargs):
+class ViewerWindow:
+    """``mujoco.viewer``'s passive handle (``cam``, ``user_scn``, ``lock``, ``sync``, ``is_running`` ... pass
+    through), whose ``close`` also waits for the viewer's threads to end: a process that exits while the window
+    is still being torn down can crash in GLFW's exit handler."""
+
+    def __init__(self, handle, threads):
+        self._handle, self._threads = handle, threads
+
+    def __getattr__(self, name):
+        return getattr(self._handle, name)
+
+    def close(self, timeout_s: float = 10.0) -> None:
+        self._handle.close()
+        for thread in self._threads:
+            thread.join(timeout_s)
+
+
+def open_viewer(model: mujoco.MjModel, data: mujoco.MjData, **kwargs) -> ViewerWindow:
     """MuJoCo's interactive viewer on ``model``/``data`` (``mujoco.viewer.launch_passive``; ``kwargs`` go there):
-    a window that shows ``data`` at each ``handle.sync()``. Without a display, a one-line RenderError (the
-    viewer's own start would fail in its thread and leave the caller waiting)."""
+    a window that shows ``data`` at each ``sync()``. Without a display, a one-line RenderError (the viewer's own
+    start would fail in its thread and leave the caller waiting)."""
     if not has_display():
         raise RenderError("render_mode='human' opens MuJoCo's viewer window and needs a display (DISPLAY is not "
                           "set); headless, use render_mode='rgb_array' or `exocrutch play RUN --video out.mp4`")
@@ -87,7 +105,9 @@ def open_viewer(model: mujoco.MjModel, data: mujoco.MjData, **kwargs):
                               "initialise); headless, use `exocrutch play RUN --video out.mp4`")
     import mujoco.viewer
 
-    return mujoco.viewer.launch_passive(model, data, **kwargs)
+    before = set(threading.enumerate())
+    handle = mujoco.viewer.launch_passive(model, data, **kwargs)
+    return ViewerWindow(handle, [t for t in threading.enumerate() if t not in before])
 
 
 #: what the model picture's legend names, by colour

@@ -93,7 +93,8 @@ class ExoCrutchEnv(gym.Env):
     ``init_qpos/qvel``      the standing keyframe the resets perturb (``reset_noise_scale``), and zeros
     ``set_state(qp, qv)``   joint positions (``nq``) and velocities (``nv``); the next step starts there
     ``state_vector()``      ``concatenate([data.qpos, data.qvel])``
-    ``viewer``              the open viewer: ``mujoco.viewer``'s handle (human) or ``exocrutch.render.Offscreen``
+    ``viewer``              the open viewer: ``mujoco.viewer``'s handle (human; ``exocrutch.render.ViewerWindow``)
+                            or the offscreen renderer (``exocrutch.render.Offscreen``); None before ``render``
     ======================  ===================================================================================
 
     Named sensors (``data.sensor("crutch_r_force").data``): every spring's force ``<spring>_force``, the loads
@@ -205,12 +206,23 @@ class ExoCrutchEnv(gym.Env):
         width, height, camera = self._render_args
         if self.render_mode == "human":
             if self.viewer is None:
-                self.viewer = R.open_viewer(self.model, self.data)
+                # the scene alone, as Gymnasium's viewer; Tab / Shift+Tab show MuJoCo's panels
+                self.viewer = R.open_viewer(self.model, self.data, show_left_ui=False, show_right_ui=False)
+                self._aim_viewer(camera)
             self._show()
             return None
         if self.viewer is None:
             self.viewer = R.offscreen(self.model, self.data, width, height)
         return self.viewer.rgb(camera) if self.render_mode == "rgb_array" else self.viewer.depth(camera)
+
+    def _aim_viewer(self, camera: str) -> None:
+        """The viewer's camera follows the pelvis from the side (or the front), as the named camera does; the
+        mouse still turns and zooms it."""
+        cam = self.viewer.cam
+        cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+        cam.trackbodyid = self.model.body("Pelvis").id
+        cam.distance, cam.elevation = 3.5, -10.0
+        cam.azimuth = 90.0 if camera == "side" else 180.0
 
     def _show(self) -> None:
         """Hand ``data`` to the viewer window and wait out the rest of ``dt`` (real time)."""

@@ -1,9 +1,11 @@
 """``exocrutch play RUN``: watch a trained policy walk, with its loads shown (RL Zoo's ``enjoy``).
 
 Live, in MuJoCo's viewer (``render_mode="human"``; needs a display): episodes one after another until
-``seconds`` of simulated time have passed or the window is closed. Headless, with ``video``: one episode
-rendered offscreen to an MP4. Either way each frame carries the time and the loads the model's sensors read
-(``crutch_r_force`` ...), in newtons and in % of body weight, and the CoM speed.
+``seconds`` of simulated time have passed or the window is closed; the loads float above the walker as
+labels of the viewer's user scene (its text overlay, ``Handle.set_texts``, spin-waits on the render thread and
+can hang while the viewer is still starting). Headless, with ``video``: one episode rendered offscreen to an
+MP4, the time, loads and CoM speed in a corner of every frame. The loads are what the model's sensors read
+(``crutch_r_force`` ...), in newtons and in % of body weight.
 """
 
 from __future__ import annotations
@@ -34,6 +36,26 @@ def loads_text(data: mujoco.MjData, body_weight: float) -> tuple[str, str]:
     return "\n".join(labels), "\n".join(values)
 
 
+def _load(data: mujoco.MjData, sensor: str, body_weight: float) -> str:
+    force = max(float(data.sensor(sensor).data[0]), 0.0)
+    return f"{force:.0f} N ({100 * force / body_weight:.0f} % BW)"
+
+
+def label_loads(scene: mujoco.MjvScene, data: mujoco.MjData, body_weight: float) -> None:
+    """Make ``scene``'s geoms two text labels above the walker (starting half a metre behind it, labels run
+    forward): the crutch loads and the foot loads."""
+    com = data.subtree_com[0]
+    lines = [("crutch", "crutch_r_force", "crutch_l_force"), ("foot", "foot_r_force", "foot_l_force")]
+    scene.ngeom = 0
+    for i, (what, right, left) in enumerate(lines):
+        geom = scene.geoms[scene.ngeom]
+        mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_SPHERE, np.array([0.005, 0.0, 0.0]),
+                            np.array([com[0] - 0.5, com[1], 2.0 - 0.12 * i]), np.eye(3).ravel(),
+                            np.array([1.0, 1.0, 1.0, 0.0], np.float32))
+        geom.label = f"{what} R {_load(data, right, body_weight)}  L {_load(data, left, body_weight)}"
+        scene.ngeom += 1
+
+
 def _policy(run_dir: Path):
     from exocrutch.ppo import load_policy
 
@@ -59,8 +81,9 @@ def play_live(run_dir: str | Path, seconds: float = 20.0, seed: int = EVAL_SEED_
             episodes += 1
             done = False
             while not done and t < steps and base.viewer.is_running():
+                with base.viewer.lock():  # shown at the step's sync
+                    label_loads(base.viewer.user_scn, base.data, body_weight)
                 obs, _, term, trunc, _ = env.step(policy.act(np.asarray(obs), deterministic=True))
-                base.viewer.set_texts((None, CORNER, *loads_text(base.data, body_weight)))
                 done, t = term or trunc, t + 1
             if not base.viewer.is_running():
                 break
