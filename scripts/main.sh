@@ -4,7 +4,7 @@
 #  2. build the model, simulate quiet standing, write out/model.xml and out/model.png;
 #  3. a miniature study: the baseline and the paper's agent 1 (w = 4e4), one seed each, 100 PPO iterations of
 #     the tuned preset (200k steps; TensorBoard logs in each run's tb/), then Table V, Fig. 4, the gait strip
-#     and the HTML report under out/study/, and a 10 s video of agent 1 with its loads, out/study/play.mp4.
+#     and the HTML report under out/study/, and a video of agent 1 (up to 10 s) with its loads, out/study/play.mp4.
 # Rendering is headless: the OpenGL backend is picked when rendering starts (EGL, else OSMesa), or MUJOCO_GL.
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -185,8 +185,8 @@ def test_play_video_shows_the_loads(sweep, tmp_path, capsys):
     assert code == 0, err
     frames = iio2.mimread(video, memtest=False)
     assert len(frames) == 10 and frames[0].shape == (480, 640, 3) and "10 frames of 40 steps" in out
-    # the loads' text box (dark, top left) over the bright sky, where the top right is sky alone
-    box, sky = frames[-1][10:150, 10:250].mean(), frames[-1][10:150, 450:630].mean()
+    # the loads' text box (dark, top right) over the bright sky, where the top left is sky alone
+    box, sky = frames[-1][10:150, 400:630].mean(), frames[-1][10:150, 10:200].mean()
     assert box < sky - 30
 
 

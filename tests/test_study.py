@@ -14,8 +14,8 @@ from exocrutch.study import plots as P
 from exocrutch.study import sweep as S
 from exocrutch.study import table as T
 
-# a training budget of ~1 s per run: 3 iterations x 128 steps, 1 env
-TINY = ["num_steps=128", "minibatch_size=64", "update_epochs=1", "env_kwargs.preset=tuned"]
+# a training budget of ~1 s per run: 3 iterations x 128 steps, 1 env, no TensorBoard (its import alone is ~1 s)
+TINY = ["num_steps=128", "minibatch_size=64", "update_epochs=1", "env_kwargs.preset=tuned", "tensorboard=false"]
 EVAL = dict(episodes=2, max_steps=300)
 
 

@@ -9,7 +9,6 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from exocrutch import model as M
 from exocrutch.envs.config import EnvConfig
 from exocrutch.envs.core import STATE_SPEC, Sim, observation_layout
 
@@ -90,7 +89,8 @@ class ExoCrutchEnv(gym.Env):
                             a mirror: write the state through ``set_state``, not into ``data``
     ``dt``                  seconds per step: ``model.opt.timestep · frame_skip``
     ``frame_skip``          MuJoCo steps per env step
-    ``init_qpos/qvel``      the standing keyframe the resets perturb (``reset_noise_scale``), and zeros
+    ``init_qpos/qvel``      the standing keyframe the resets perturb (``reset_noise_scale``), and zeros (with
+                            a reference gait, resets start from the gait instead)
     ``set_state(qp, qv)``   joint positions (``nq``) and velocities (``nv``); the next step starts there
     ``state_vector()``      ``concatenate([data.qpos, data.qvel])``
     ``viewer``              the open viewer: ``mujoco.viewer``'s handle (human; ``exocrutch.render.ViewerWindow``)
@@ -122,8 +122,9 @@ class ExoCrutchEnv(gym.Env):
         self.frame_skip = self.config.frame_skip
         self.init_qpos = self.model.key_qpos[self.model.key("stand").id].copy()
         self.init_qvel = np.zeros(self.model.nv)
-        order = [list(M.JOINTS).index(name) for name in M.LEG_JOINTS + M.ARM_JOINTS][:self.sim.n_act]
-        self._actuated_qvel = np.asarray(self.sim.idx.joint_qvel)[order]
+        # the velocity address of each actuated joint, in actuator (= action) order
+        self._actuated_qvel = np.array([self.model.joint(self.model.actuator(int(a)).name).dofadr[0]
+                                        for a in self.sim.actuated])
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.dt))}
         n = self.sim.n_act
         self.action_space = spaces.Box(-1.0, 1.0, (n,), np.float32)
@@ -148,7 +149,8 @@ class ExoCrutchEnv(gym.Env):
     # ------------------------------------------------------------------ the MuJoCo state
     def set_state(self, qpos, qvel) -> None:
         """Set the joint positions ``qpos`` (``model.nq``) and velocities ``qvel`` (``model.nv``); the next step
-        starts from them. Time, controls and the last motor torques stay as they were."""
+        starts from them. Time, controls, the last motor torques and the reference gait's phase stay as they
+        were."""
         qpos, qvel = np.asarray(qpos, np.float64), np.asarray(qvel, np.float64)
         if qpos.shape != (self.model.nq,) or qvel.shape != (self.model.nv,):
             raise ValueError(f"set_state: qpos has shape {qpos.shape} and qvel {qvel.shape}; expected "

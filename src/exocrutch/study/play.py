@@ -4,8 +4,8 @@ Live, in MuJoCo's viewer (``render_mode="human"``; needs a display): episodes on
 ``seconds`` of simulated time have passed or the window is closed; the loads float above the walker as
 labels of the viewer's user scene (its text overlay, ``Handle.set_texts``, spin-waits on the render thread and
 can hang while the viewer is still starting). Headless, with ``video``: one episode rendered offscreen to an
-MP4, the time, loads and CoM speed in a corner of every frame. The loads are what the model's sensors read
-(``crutch_r_force`` ...), in newtons and in % of body weight.
+MP4, the time, loads and CoM speed in the top right corner of every frame. The loads are what the model's
+sensors read (``crutch_r_force`` ...), in newtons and in % of body weight.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from .evaluate import EVAL_SEED_BASE, EvaluationError, check_run, make_eval_env
 #: (label, sensor) of the loads shown on every frame
 LOADS = (("crutch R", "crutch_r_force"), ("crutch L", "crutch_l_force"), ("foot R", "foot_r_force"),
          ("foot L", "foot_l_force"))
-CORNER = mujoco.mjtGridPos.mjGRID_TOPLEFT
+CORNER = mujoco.mjtGridPos.mjGRID_TOPRIGHT  # the walker stays in the middle, a little left
 
 
 def loads_text(data: mujoco.MjData, body_weight: float) -> tuple[str, str]:
