@@ -85,6 +85,9 @@ def test_every_command_refuses_bad_input_in_one_line(sweep, tmp_path, capsys, mo
         # export
         (["export", nope, "--onnx", out / "p.onnx"], "no policy.pt"),
         (["export", run, "--onnx", out / "p.txt"], "must end in .onnx"),
+        # convert
+        (["convert", nope], "file not found"),
+        (["convert", bare], "no policy.pt or checkpoints"),
         # sweep
         (["sweep", out, "--weights", "0,abc"], "not a comma-separated list"),
         (["sweep", out, "--weights", "-1"], "weights must be >= 0"),
@@ -143,7 +146,9 @@ def test_every_command_refuses_bad_input_in_one_line(sweep, tmp_path, capsys, mo
         assert words in err, (args, err)
     assert snapshot(root, tmp_path) == before and not out.exists()  # nothing written
     commands = {args[0] for args, _ in cases}
-    assert commands >= {"model", "train", "export", "sweep", "evaluate", "table", "plot", "render", "report", "play"}
+    from exocrutch.cli import app
+
+    assert commands == {c.name or c.callback.__name__ for c in app.registered_commands} | {"bogus"}  # every one
 
 
 def test_bad_mujoco_gl_is_one_line_and_import_leaves_it_alone(tmp_path):
@@ -164,7 +169,8 @@ def test_bad_mujoco_gl_is_one_line_and_import_leaves_it_alone(tmp_path):
 def test_help_lists_every_command(capsys):
     code, out, _ = cli(["--help"], capsys)
     assert code == 0
-    for command in ("model", "train", "export", "sweep", "evaluate", "table", "plot", "render", "report", "play"):
+    for command in ("model", "train", "export", "convert", "sweep", "evaluate", "table", "plot", "render", "report",
+                    "play"):
         assert command in out
 
 
