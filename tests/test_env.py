@@ -389,6 +389,8 @@ def test_render_depth_array_in_metres():
 
 def test_render_human_opens_mujocos_viewer(monkeypatch):
     """Headless, the viewer itself cannot open: check the wiring with a stand-in for launch_passive."""
+    import contextlib
+
     import mujoco
     import mujoco.viewer
 
@@ -399,6 +401,9 @@ def test_render_human_opens_mujocos_viewer(monkeypatch):
 
         def is_running(self):
             return True
+
+        def lock(self):
+            return contextlib.nullcontext()
 
         def sync(self):
             calls["sync"] += 1

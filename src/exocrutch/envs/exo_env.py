@@ -210,8 +210,10 @@ class ExoCrutchEnv(gym.Env):
             if self.viewer is None:
                 # the scene alone, as Gymnasium's viewer; Tab / Shift+Tab show MuJoCo's panels
                 self.viewer = R.open_viewer(self.model, self.data, show_left_ui=False, show_right_ui=False)
+                self._show()  # the first frame: the viewer has set up its own camera by then
                 self._aim_viewer(camera)
-            self._show()
+            else:
+                self._show()
             return None
         if self.viewer is None:
             self.viewer = R.offscreen(self.model, self.data, width, height)
@@ -220,11 +222,12 @@ class ExoCrutchEnv(gym.Env):
     def _aim_viewer(self, camera: str) -> None:
         """The viewer's camera follows the pelvis from the side (or the front), as the named camera does; the
         mouse still turns and zooms it."""
-        cam = self.viewer.cam
-        cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
-        cam.trackbodyid = self.model.body("Pelvis").id
-        cam.distance, cam.elevation = 3.5, -10.0
-        cam.azimuth = 90.0 if camera == "side" else 180.0
+        with self.viewer.lock():
+            cam = self.viewer.cam
+            cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+            cam.trackbodyid = self.model.body("Pelvis").id
+            cam.distance, cam.elevation = 3.5, -10.0
+            cam.azimuth = 90.0 if camera == "side" else 180.0
 
     def _show(self) -> None:
         """Hand ``data`` to the viewer window and wait out the rest of ``dt`` (real time)."""
