@@ -34,9 +34,9 @@ def traj(T_=400, **kw):
 # =============================================================================================
 def test_table_v_metrics_by_hand():
     # constant 0.2 m/s against 0.25 m/s: 20 % error; trunk at 0.28 rad against 0.35 rad: 20 %
-    assert E.velocity_mape(np.full(2000, 0.2)) == pytest.approx(20.0)
-    assert E.orientation_mape(np.full(2000, 0.28)) == pytest.approx(20.0)
-    assert E.velocity_mape([0.25, 0.5]) == pytest.approx(50.0)  # (0 + 100 %) / 2
+    assert E.velocity_mape(np.full(2000, 0.2), 0.25) == pytest.approx(20.0)
+    assert E.orientation_mape(np.full(2000, 0.28), 0.35) == pytest.approx(20.0)
+    assert E.velocity_mape([0.25, 0.5], 0.25) == pytest.approx(50.0)  # (0 + 100 %) / 2
     # crutch cost, w = 4e4 on the squared compressions; an extended spring (d < 0) counts 0:
     # steps: 4e4*(0.01²) = 4, 4e4*(0.003²) = 0.36, 4e4*(0.002² + 0.004²) = 0.8  -> mean 1.72
     dr, dl = [0.01, -0.005, 0.002], [0.0, 0.003, 0.004]
@@ -46,7 +46,7 @@ def test_table_v_metrics_by_hand():
 
     tr = traj(3, crutch_displacement_r=dr, crutch_displacement_l=dl, x_velocity=[0.2] * 3,
               trunk_pitch=[0.28] * 3, y_position=[0.1, -0.1, 0.1])
-    m = E.episode_metrics(tr)
+    m = E.episode_metrics(tr)  # targets: the trajectory's, by default EnvConfig's 0.25 m/s and 0.35 rad
     assert m["crutch_cost"] == pytest.approx(1.72)
     assert m["velocity_mape"] == pytest.approx(20.0)
     assert m["orientation_mape"] == pytest.approx(20.0)
@@ -56,26 +56,17 @@ def test_table_v_metrics_by_hand():
     assert E.crutch_contact_rate([0.001, 0.004, 0.0], [0.002, 0.0, 0.0029]) == pytest.approx(1 / 3)
 
 
-def test_gait_cadence_step_length_forces_cot_by_hand():
+def test_forces_cot_by_hand():
     T_ = 400  # 4 s at 100 Hz
     t = np.arange(T_)
-    # right foot loaded on [0,50), [100,150), ...: it starts loaded, so strikes at 100, 200, 300 (3)
     right = np.where((t // 50) % 2 == 0, 500.0, 0.0)
-    left = 500.0 - right  # strikes at 50, 150, 250, 350 (4)
-    assert E.foot_strikes(right, 80.0).tolist() == [100, 200, 300]
-    assert E.foot_strikes(left, 80.0).tolist() == [50, 150, 250, 350]
-    # chatter around the threshold counts once (re-armed only below half the threshold)
-    assert E.foot_strikes([0, 100, 90, 100, 96, 0, 100], 95.0).tolist() == [1, 6]
-
+    left = 500.0 - right
     omega = np.where(t % 2 == 0, 2.0, -2.0)  # |tau * omega| = 20 W whatever the sign
     tr = traj(T_, foot_force_r=right, foot_force_l=left, x_position=np.linspace(0.0, 1.4, T_),
               torque=np.full((T_, 1), 10.0), joint_velocity=omega[:, None],
               crutch_force_r=np.full(T_, 100.0), crutch_force_l=np.r_[np.full(T_ - 1, 60.0), 300.0])
-    m = E.episode_metrics(tr, strike_threshold=80.0)
-    assert m["strikes"] == 7
-    assert m["cadence"] == pytest.approx(7 / 4 * 60)  # 105 steps/min
+    m = E.episode_metrics(tr)
     assert m["distance"] == pytest.approx(1.4)
-    assert m["step_length"] == pytest.approx(0.2)
     assert m["mechanical_work"] == pytest.approx(20.0 * 4.0)  # 20 W for 4 s
     assert m["cost_of_transport"] == pytest.approx(80.0 / (800.0 * 1.4))
     assert m["crutch_force_peak"] == pytest.approx(400.0)
@@ -86,8 +77,9 @@ def test_gait_cadence_step_length_forces_cot_by_hand():
     # no forward progress: no cost of transport
     assert np.isnan(E.cost_of_transport([[1.0]], [[1.0]], 0.01, 800.0, 0.0))
 
-    agg = E.aggregate([{"crutch_cost": 1.0, "fell": 1.0}, {"crutch_cost": 3.0, "fell": 0.0}])
-    assert agg == {"crutch_cost": 2.0, "fall_rate": 0.5, "episodes": 2.0}
+    agg = E.aggregate([{"crutch_cost": 1.0, "fell": 1.0, "pattern": "none", "crutch_gait": False},
+                       {"crutch_cost": 3.0, "fell": 0.0, "pattern": "four-point", "crutch_gait": True}])
+    assert agg == {"crutch_cost": 2.0, "fall_rate": 0.5, "crutch_gait_rate": 0.5, "episodes": 2.0}  # text left out
 
 
 def test_bootstrap_reduction_and_moving_average():
@@ -251,12 +243,20 @@ def test_evaluate_table_plot_report(local_sweep, tmp_path):
     assert res["seeds"] == [10000, 10001] and len(res["episodes"]) == 2
     ev = json.loads((root / "w10000-s0" / "evaluation.json").read_text())
     assert set(k for k, _ in E.TABLE_V) <= set(ev["metrics"])
-    assert (root / "w10000-s0" / "evaluation.csv").read_text().count("\n") == 4  # header, 2 episodes, mean
+    # the gait analysis: per episode and per policy, with the thresholds it used (a 3-iteration policy: no gait)
+    assert {"step_length", "cadence", "swing_clearance_cm", "foot_slip_cm_per_step", "crutch_gait_rate"} <= set(ev["metrics"])
+    assert ev["gait"]["crutch_gait"] is False and ev["gait"]["episodes"] == 2
+    assert ev["gait"]["criteria"]["min_step_length"] == 0.20 and ev["gait"]["failed"]
+    assert all(e["pattern"] in ("four-point", "two-point", "swing-to", "swing-through", "none") and
+               e["crutch_gait"] is False and e["gait_failed"] for e in ev["episodes"])
+    csv_text = (root / "w10000-s0" / "evaluation.csv").read_text()
+    assert csv_text.count("\n") == 4 and "crutch_gait" in csv_text.splitlines()[0]  # header, 2 episodes, mean
     again = E.evaluate_run(root / "w10000-s0", progress=False, write=False, **EVAL)
     assert again["metrics"] == pytest.approx(res["metrics"], nan_ok=True, rel=0, abs=0)  # deterministic
 
     md, rows, paths = T.make_table(root, progress=False, n_boot=500, **EVAL)
-    assert [p.name for p in paths] == ["table.md", "table.csv"] and all(p.stat().st_size > 0 for p in paths)
+    assert [p.name for p in paths] == ["table.md", "table.csv", "gait.csv"]
+    assert all(p.stat().st_size > 0 for p in paths)
     assert [r["weight"] for r in rows] == [0.0, 1e4] and [r["seeds"] for r in rows] == [2, 2]
     for r in rows:
         costs = [json.loads((root / f"w{r['weight']:g}-s{s}" / "evaluation.json").read_text())["metrics"]["crutch_cost"]
@@ -266,6 +266,10 @@ def test_evaluate_table_plot_report(local_sweep, tmp_path):
     assert np.isfinite(rows[1]["cost_reduction_pct"]) and np.isnan(rows[0]["cost_reduction_pct"])
     assert rows[1]["cost_reduction_lo"] <= rows[1]["cost_reduction_pct"] <= rows[1]["cost_reduction_hi"]
     assert "No crutch loss" in md and "w = 1e4" in md
+    # the verdict column: no crutch-gait policy, so no reduction among them
+    assert [r["crutch_gait_policies"] for r in rows] == [0, 0] and [r["gait_evaluated_policies"] for r in rows] == [2, 2]
+    assert "| 0/2 |" in md and "no crutch-gait policy on both sides" in md and np.isnan(rows[1]["cost_reduction_gait_pct"])
+    assert "Gait analysis per policy" in md and md.count("| no (0/2 episodes) |") == 4
     with pytest.raises(S.SweepError, match="unknown weight"):
         T.make_table(root, progress=False, weights=[5e4])
 
@@ -278,7 +282,9 @@ def test_evaluate_table_plot_report(local_sweep, tmp_path):
     from exocrutch.study import make_report
     out = make_report(root, tmp_path / "r.html", render=False, progress=False, **EVAL)
     page = out.read_text()
-    assert page.count("data:image/png;base64,") == 2 and "Table V" in page and "total_iterations" in page
+    # Fig. 4, the crutch figure, the footfall diagram and the gait-cycle angles (no strip: render=False)
+    assert page.count("data:image/png;base64,") == 4 and "Table V" in page and "total_iterations" in page
+    assert "0 of 4 analysed policies walk with a crutch gait" in page and "Footfall" in page
     assert "src=\"http" not in page and "No crutch loss" in page
 
 
@@ -291,8 +297,10 @@ def test_render_strip_and_video(local_sweep, tmp_path):
     root, _ = local_sweep
     res = render_run(root / "w10000-s1", tmp_path, seconds=1.0, strip_frames=4, strip_seconds=0.5, width=64,
                      height=48, fps=25, progress=False)
-    strip = iio.imread(res["strip"])
-    assert strip.shape[0] == 48 and strip.shape[1] == 4 * 64 + 3 * 4 and strip.std() > 0
+    strip = iio.imread(res["strip"])  # four frames with their times and loaded supports, drawn by matplotlib
+    assert strip.ndim == 3 and strip.shape[1] > 4 * 64 and strip.std() > 0
+    for k in ("footfall", "gait_cycle"):
+        assert iio.imread(res[k]).shape[0] > 300
     frames = iio2.mimread(res["video"], memtest=False)
     assert len(frames) == res["frames"] >= 3
     assert frames[0].shape[:2] == (48, 64)
@@ -313,6 +321,8 @@ def test_cli_bad_input_exit_2(local_sweep, tmp_path):
     empty.mkdir()
     (empty / "config.yaml").write_text("seed: 0\n")
     cases = [(["evaluate", str(tmp_path / "nope")], "run folder not found"),
+             (["evaluate", str(root / "w0-s0"), "--gait", "min_step=0.1"], "unknown gait criterion 'min_step=0.1'"),
+             (["evaluate", str(root / "w0-s0"), "--gait", "max_cadence=fast"], "'fast' is not a number"),
              (["evaluate", str(empty)], "no policy.pt"),
              (["table", str(tmp_path / "nope")], "sweep folder not found"),
              (["plot", str(empty)], "no sweep.json"),

@@ -9,13 +9,20 @@ if _os.environ["MUJOCO_GL"] in ("egl", "osmesa"):
 
 __version__ = "0.1.0"
 
+# §III's evaluation protocol, one home each:
+#: ExoCrutch-v0's time limit [control steps]; §III evaluates every agent over 2000 time steps
+EPISODE_STEPS = 2000
+#: §III: every agent's crutch cost (Table V) is eq. 15 with this weight, whatever weight it was trained with
+EVALUATION_CRUTCH_WEIGHT = 4.0e4
+
 
 def _register() -> None:
     import gymnasium
 
     if "ExoCrutch-v0" not in gymnasium.registry:
         gymnasium.register("ExoCrutch-v0", entry_point="exocrutch.envs.exo_env:ExoCrutchEnv",
-                           vector_entry_point="exocrutch.envs.vector:ExoCrutchVectorEnv", max_episode_steps=2000)
+                           vector_entry_point="exocrutch.envs.vector:ExoCrutchVectorEnv",
+                           max_episode_steps=EPISODE_STEPS)
 
 
 _register()

@@ -7,6 +7,8 @@ from typing import Optional
 
 import typer
 
+from exocrutch import EPISODE_STEPS, EVALUATION_CRUTCH_WEIGHT
+
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Learn exoskeleton walking controllers that minimise the force on the crutches.")
 
@@ -145,9 +147,9 @@ def _numbers(text: Optional[str], kind=float, what: str = "value") -> Optional[l
 def _study_errors():
     from exocrutch.envs import EnvConfigError
     from exocrutch.ppo import CheckpointError, ConfigError
-    from exocrutch.study import EvaluationError, SweepError
+    from exocrutch.study import EvaluationError, GaitCriteriaError, SweepError
 
-    return (SweepError, EvaluationError, ConfigError, CheckpointError, EnvConfigError)
+    return (SweepError, EvaluationError, ConfigError, CheckpointError, EnvConfigError, GaitCriteriaError)
 
 
 @app.command()
@@ -185,26 +187,36 @@ def evaluate(
     runs: list[Path] = typer.Argument(..., help="run folder(s) with policy.pt and config.yaml"),
     episodes: int = typer.Option(5, help="evaluation episodes (reset seeds 10000, 10001, ...)"),
     seeds: Optional[str] = typer.Option(None, help="explicit reset seeds instead, comma-separated"),
-    steps: int = typer.Option(2000, help="steps per episode (the paper: 2000)"),
-    weight: float = typer.Option(4e4, help="weight of the crutch cost metric (§III: 4e4 for every agent)"),
+    steps: int = typer.Option(EPISODE_STEPS, help="steps per episode (the paper: 2000)"),
+    weight: float = typer.Option(EVALUATION_CRUTCH_WEIGHT, help="weight of the crutch cost metric (§III: the same for "
+                                 "every agent)"),
+    gait: list[str] = typer.Option([], "--gait", help="gait criterion NAME=VALUE (exocrutch.study.GaitCriteria, "
+                                   "e.g. min_step_length=0.15); repeatable"),
 ):
-    """Table V metrics of each run (deterministic policy); writes evaluation.json/.csv in the run."""
-    from exocrutch.study import evaluate_run
+    """Table V metrics and the gait analysis of each run (deterministic policy); writes evaluation.json/.csv."""
+    from exocrutch.study import GaitCriteria, evaluate_run
     from exocrutch.study.evaluate import check_run
 
     if episodes < 1 or steps < 1:
         _fail("--episodes and --steps must be >= 1")
     seed_list = _numbers(seeds, int, "seeds")
     try:
+        criteria = GaitCriteria.from_overrides(gait)
         for r in runs:
             check_run(r)
         for r in runs:
-            res = evaluate_run(r, episodes=episodes, seeds=seed_list, max_steps=steps, weight=weight)
-            m = res["metrics"]
+            res = evaluate_run(r, episodes=episodes, seeds=seed_list, max_steps=steps, weight=weight,
+                               criteria=criteria)
+            m, g = res["metrics"], res["gait"]
             typer.echo(f"{r}: crutch cost {m['crutch_cost']:.4f}, velocity error {m['velocity_mape']:.2f} %, "
                        f"orientation error {m['orientation_mape']:.2f} %, lateral {m['lateral_displacement']:.3f} m, "
                        f"crutch load {m['crutch_force_mean_bw']:.1f} % BW, fall rate {m['fall_rate']:.2f}, "
                        f"distance {m['distance']:.2f} m  -> {Path(r) / 'evaluation.json'}")
+            typer.echo(f"  gait: step {m['step_length']:.3f} m, cadence {m['cadence']:.0f} steps/min, clearance "
+                       f"{m['swing_clearance_cm']:.2f} cm, slip {m['foot_slip_cm_per_step']:.1f} cm/step, pattern "
+                       f"{g['pattern']}; crutch gait: {'yes' if g['crutch_gait'] else 'no'} "
+                       f"({g['crutch_gait_episodes']}/{g['episodes']} episodes)"
+                       + (f"; failed: {', '.join(g['failed'])}" if g["failed"] else ""))
     except _study_errors() as e:
         _fail(str(e))
 
@@ -216,10 +228,11 @@ def table(
     weights: Optional[str] = typer.Option(None, help="only these weights, comma-separated"),
     evaluate_missing: bool = typer.Option(True, "--evaluate/--no-evaluate", help="evaluate runs that lack evaluation.json"),
     episodes: int = typer.Option(5, help="episodes per run when evaluating"),
-    steps: int = typer.Option(2000, help="steps per episode when evaluating"),
+    steps: int = typer.Option(EPISODE_STEPS, help="steps per episode when evaluating"),
     boot: int = typer.Option(10000, help="bootstrap resamples for the reduction's 95% interval"),
 ):
-    """Table V: one row per weight, mean ± std over seeds, crutch-cost reduction vs the baseline."""
+    """Table V: one row per weight, mean ± std over seeds, crutch-cost reduction vs the baseline (over all and
+    over the crutch-gait policies), and the gait table, one row per policy."""
     from exocrutch.study import make_table
 
     try:
@@ -266,7 +279,8 @@ def render(
     fps: int = typer.Option(25, help="video frames per simulated second"),
     video: bool = typer.Option(True, "--video/--no-video", help="also write episode.mp4"),
 ):
-    """Fig. 5: gait-sequence strip (gait_strip.png) and an MP4 (episode.mp4) of an evaluation episode."""
+    """Fig. 5: gait-sequence strip (gait_strip.png), an MP4 (episode.mp4), the footfall diagram (footfall.png) and
+    the gait-cycle angles (gait_cycle.png) of an evaluation episode."""
     from exocrutch.study import render_run, sweep_runs
 
     if camera not in ("side", "front"):
@@ -301,9 +315,9 @@ def report(
     evaluate_missing: bool = typer.Option(True, "--evaluate/--no-evaluate", help="evaluate runs that lack evaluation.json"),
     render_strip: bool = typer.Option(True, "--render/--no-render", help="render a gait strip if none exists"),
     episodes: int = typer.Option(5, help="episodes per run when evaluating"),
-    steps: int = typer.Option(2000, help="steps per episode when evaluating"),
+    steps: int = typer.Option(EPISODE_STEPS, help="steps per episode when evaluating"),
 ):
-    """One self-contained HTML page: Table V, Fig. 4, crutch load, gait strip, configurations."""
+    """One self-contained HTML page: Table V, the gait analysis and its pictures, Fig. 4, crutch load, configs."""
     from exocrutch.study import make_report
 
     try:

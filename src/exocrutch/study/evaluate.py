@@ -1,16 +1,19 @@
-"""Evaluation of trained policies: the paper's Table V metrics (§III) and a few more.
+"""Evaluation of trained policies: the paper's Table V metrics (§III), a gait analysis and a few more.
 
 The metrics are pure functions of a recorded trajectory (:class:`Trajectory`, a bundle of per-step arrays),
 so they can be checked by hand; :func:`rollout` records a trajectory from a policy and an environment, and
 :func:`evaluate_run` does the whole thing for a run folder and writes ``evaluation.json`` and
-``evaluation.csv`` there.
+``evaluation.csv`` there. The gait analysis (is it a crutch gait or a skate?) is
+:mod:`exocrutch.study.gaitanalysis`.
 
-Table V as §III defines it, per 2000-step episode (``T`` = number of recorded steps):
+Table V as §III defines it, per episode of the registration's ``EPISODE_STEPS`` (``T`` = recorded steps), with the
+run's own targets (its ``EnvConfig``):
 
-* mean crutch reaction cost = ``1/T Σ_t 4·10⁴ (max(d_r,0)² + max(d_l,0)²)`` -- eq. 15 with the §III squares
-  and the *fixed* test weight 4·10⁴, whatever weight the policy was trained with;
-* mean absolute percentage error of the forward CoM velocity = ``100/T Σ_t |v_t − 0.25| / 0.25``;
-* the same for the root orientation (trunk forward lean) against its target 0.35 rad;
+* mean crutch reaction cost = ``1/T Σ_t w (max(d_r,0)² + max(d_l,0)²)`` -- eq. 15 (``r_crutch_reaction_force``)
+  with the §III squares and the *fixed* test weight ``w = EVALUATION_CRUTCH_WEIGHT`` (4·10⁴), whatever weight the
+  policy was trained with;
+* mean absolute percentage error of the forward CoM velocity = ``100/T Σ_t |v_t − v_des| / v_des``;
+* the same for the root orientation (trunk forward lean) against its target;
 * mean absolute lateral displacement = ``1/T Σ_t |p_y,t|`` [m].
 """
 
@@ -25,16 +28,13 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-#: §III: the crutch cost of every agent is computed with this weight
-METRIC_WEIGHT = 4.0e4
-DESIRED_VELOCITY = 0.25  # m/s, eq. 6
-ORIENTATION_TARGET = 0.35  # rad, eq. 9
-EPISODE_STEPS = 2000  # the registration's time limit; §III sums over 2000 time steps
+from exocrutch import EPISODE_STEPS, EVALUATION_CRUTCH_WEIGHT
+from exocrutch.envs.config import EnvConfig
+from exocrutch.envs.rewards import r_crutch_reaction_force
+
+from . import gaitanalysis as G
+
 EVAL_SEED_BASE = 10_000  # evaluation episode i is reset with seed EVAL_SEED_BASE + i
-#: a foot strike: the vertical spring force of a foot rises through this fraction of body weight ...
-STRIKE_THRESHOLD_BW = 0.10
-#: ... after having fallen below ``STRIKE_REARM`` times that threshold (hysteresis against chatter)
-STRIKE_REARM = 0.5
 
 #: Table V columns, in the paper's order (key, heading)
 TABLE_V = (("crutch_cost", "Mean crutch reaction cost"),
@@ -55,7 +55,11 @@ class Trajectory:
     """One episode, one row per control step (after the step).
 
     ``torque`` and ``joint_velocity`` are ``(T, n_act)`` in the same actuator order; ``x0`` is the root's
-    forward position at reset; ``terminated`` says the episode ended early (fall or unstable physics)."""
+    forward position at reset; ``terminated`` says the episode ended early (fall or unstable physics).
+    For the gait analysis (optional, recorded by :func:`rollout`): ``contact_position`` ``(T, 10, 3)``, the world
+    position of each contact sphere's lowest point [m], and ``contact_load`` ``(T, 10)``, its spring's load
+    ``k·max(d, 0)`` [N], both in ``model.SPRINGS`` order; ``joint_angle`` ``(T, 10)`` [rad], ``model.JOINTS`` order.
+    ``x_position`` is the root's, i.e. the pelvis'."""
 
     dt: float
     body_weight: float  # N (m g)
@@ -74,19 +78,24 @@ class Trajectory:
     x0: float = 0.0
     terminated: bool = False
     seed: int | None = None
-    desired_velocity: float = DESIRED_VELOCITY
-    orientation_target: float = ORIENTATION_TARGET
+    desired_velocity: float = EnvConfig.desired_velocity
+    orientation_target: float = EnvConfig.orientation_target
+    contact_position: np.ndarray | None = None
+    contact_load: np.ndarray | None = None
+    joint_angle: np.ndarray | None = None
     extra: dict = field(default_factory=dict)
 
     ARRAYS = ("x_velocity", "x_position", "y_position", "trunk_pitch", "crutch_displacement_r",
               "crutch_displacement_l", "crutch_force_r", "crutch_force_l", "foot_force_r", "foot_force_l",
               "torque", "joint_velocity")
+    GAIT_ARRAYS = ("contact_position", "contact_load", "joint_angle")
 
     def __post_init__(self):
-        for k in self.ARRAYS:
+        present = [k for k in self.GAIT_ARRAYS if getattr(self, k) is not None]
+        for k in self.ARRAYS + tuple(present):
             setattr(self, k, np.asarray(getattr(self, k), dtype=np.float64))
         T = len(self.x_velocity)
-        for k in self.ARRAYS:
+        for k in self.ARRAYS + tuple(present):
             if len(getattr(self, k)) != T:
                 raise ValueError(f"trajectory array {k} has {len(getattr(self, k))} rows, x_velocity has {T}")
         if self.torque.ndim == 1:
@@ -102,24 +111,31 @@ class Trajectory:
     def duration(self) -> float:
         return self.steps * self.dt
 
+    META = ("dt", "body_weight", "x0", "terminated", "seed", "desired_velocity", "orientation_target")
+
     def save_npz(self, path: Path) -> None:
-        np.savez_compressed(path, **{k: getattr(self, k) for k in self.ARRAYS},
-                            meta=json.dumps({"dt": self.dt, "body_weight": self.body_weight, "x0": self.x0,
-                                             "terminated": self.terminated, "seed": self.seed}))
+        arrays = {k: getattr(self, k) for k in self.ARRAYS + self.GAIT_ARRAYS if getattr(self, k) is not None}
+        np.savez_compressed(path, **arrays, meta=json.dumps({k: getattr(self, k) for k in self.META}))
+
+    @classmethod
+    def load_npz(cls, path: Path) -> "Trajectory":
+        with np.load(path) as z:
+            meta = json.loads(str(z["meta"]))
+            return cls(**{k: z[k] for k in z.files if k != "meta"}, **meta)
 
 
 # =============================================================================================
 # Table V (§III)
 # =============================================================================================
-def crutch_cost(d_right, d_left, weight: float = METRIC_WEIGHT) -> float:
-    """Mean over steps of ``weight·(max(d_r,0)² + max(d_l,0)²)``; d = crutch-tip spring compression [m]
-    (an extended spring -- tip in the air -- is no force and counts as 0)."""
-    dr = np.maximum(np.asarray(d_right, np.float64), 0.0)
-    dl = np.maximum(np.asarray(d_left, np.float64), 0.0)
-    return _mean(weight * (dr ** 2 + dl ** 2))
+def crutch_cost(d_right, d_left, weight: float = EVALUATION_CRUTCH_WEIGHT) -> float:
+    """Mean over steps of ``weight·(max(d_r,0)² + max(d_l,0)²)``: eq. 15 (the env's ``r_crutch_reaction_force``)
+    with §III's squares, negated; d = crutch-tip spring compression [m] (an extended spring -- tip in the air --
+    is no force and counts as 0)."""
+    cost = -r_crutch_reaction_force(np.asarray(d_right, np.float64), np.asarray(d_left, np.float64), exponent=2)
+    return _mean(weight * cost)
 
 
-def crutch_contact_rate(d_right, d_left, threshold: float = 0.003) -> float:
+def crutch_contact_rate(d_right, d_left, threshold: float = EnvConfig.crutch_contact_threshold) -> float:
     """Share of steps with at least one crutch spring compressed by ``threshold`` (eq. 17 satisfied)."""
     d_r, d_l = np.asarray(d_right, float), np.asarray(d_left, float)
     return float(np.mean((d_r >= threshold) | (d_l >= threshold))) if d_r.size else float("nan")
@@ -130,11 +146,13 @@ def mape(values, target: float) -> float:
     return _mean(np.abs(np.asarray(values, np.float64) - target)) * 100.0 / abs(target)
 
 
-def velocity_mape(x_velocity, target: float = DESIRED_VELOCITY) -> float:
+def velocity_mape(x_velocity, target: float) -> float:
+    """Table V's velocity error against the run's ``desired_velocity`` (eq. 6)."""
     return mape(x_velocity, target)
 
 
-def orientation_mape(trunk_pitch, target: float = ORIENTATION_TARGET) -> float:
+def orientation_mape(trunk_pitch, target: float) -> float:
+    """Table V's orientation error against the run's ``orientation_target`` (eq. 9)."""
     return mape(trunk_pitch, target)
 
 
@@ -146,34 +164,6 @@ def lateral_displacement(y_position) -> float:
 # =============================================================================================
 # beyond the paper
 # =============================================================================================
-def foot_strikes(force, threshold: float, rearm: float = STRIKE_REARM) -> np.ndarray:
-    """Indices of foot strikes: steps where ``force`` rises to ``>= threshold`` from below, after it had
-    been below ``rearm·threshold`` (so a foot that is loaded at the start, or a force that chatters around
-    the threshold, counts once per contact)."""
-    f = np.asarray(force, np.float64)
-    low = rearm * threshold
-    armed = False
-    out = []
-    for i, v in enumerate(f):
-        if v < low:
-            armed = True
-        elif v >= threshold and armed:
-            out.append(i)
-            armed = False
-    return np.asarray(out, dtype=np.int64)
-
-
-def gait_metrics(foot_force_r, foot_force_l, dt: float, distance: float, threshold: float) -> dict:
-    """Cadence (steps/min, both feet) and step length (distance walked / number of strikes) [m]."""
-    sr = foot_strikes(foot_force_r, threshold)
-    sl = foot_strikes(foot_force_l, threshold)
-    n = len(sr) + len(sl)
-    duration = len(np.asarray(foot_force_r)) * dt
-    return {"strikes": int(n), "strikes_r": int(len(sr)), "strikes_l": int(len(sl)),
-            "cadence": 60.0 * n / duration if duration > 0 else float("nan"),
-            "step_length": distance / n if n > 0 else float("nan")}
-
-
 def mechanical_work(torque, joint_velocity, dt: float) -> float:
     """Σ_t Σ_j |τ_j ω_j| dt [J]: positive and negative motor work both cost."""
     p = np.abs(np.asarray(torque, np.float64) * np.asarray(joint_velocity, np.float64))
@@ -188,14 +178,12 @@ def cost_of_transport(torque, joint_velocity, dt: float, body_weight: float, dis
     return mechanical_work(torque, joint_velocity, dt) / (body_weight * distance)
 
 
-def episode_metrics(tr: Trajectory, weight: float = METRIC_WEIGHT,
-                    strike_threshold: float | None = None) -> dict[str, float]:
-    """All metrics of one episode. ``strike_threshold`` [N] defaults to STRIKE_THRESHOLD_BW of body weight."""
+def episode_metrics(tr: Trajectory, weight: float = EVALUATION_CRUTCH_WEIGHT) -> dict[str, float]:
+    """Table V, loads, locomotion and energy of one episode (the gait analysis: :func:`gaitanalysis.analyse`)."""
     bw = tr.body_weight
     crutch = tr.crutch_force_r + tr.crutch_force_l
     feet = tr.foot_force_r + tr.foot_force_l
     distance = float(tr.x_position[-1] - tr.x0) if tr.steps else 0.0
-    thr = STRIKE_THRESHOLD_BW * bw if strike_threshold is None else strike_threshold
     m = {
         # Table V
         "crutch_cost": crutch_cost(tr.crutch_displacement_r, tr.crutch_displacement_l, weight),
@@ -222,22 +210,23 @@ def episode_metrics(tr: Trajectory, weight: float = METRIC_WEIGHT,
         "mechanical_work": mechanical_work(tr.torque, tr.joint_velocity, tr.dt),
         "cost_of_transport": cost_of_transport(tr.torque, tr.joint_velocity, tr.dt, bw, distance),
     }
-    g = gait_metrics(tr.foot_force_r, tr.foot_force_l, tr.dt, distance, thr)
-    m.update({k: float(v) for k, v in g.items()})
     if "reward" in tr.extra:  # the return under the run's own (training) reward
         m["episode_return"] = float(np.sum(tr.extra["reward"]))
     return m
 
 
-def aggregate(per_episode: Sequence[dict[str, float]]) -> dict[str, float]:
-    """Mean of every metric over episodes (each episode weighs the same; NaNs skipped); ``fell`` becomes
-    ``fall_rate``."""
+def aggregate(per_episode: Sequence[dict[str, Any]]) -> dict[str, float]:
+    """Mean of every numeric metric over episodes (each episode weighs the same; NaNs skipped); ``fell`` becomes
+    ``fall_rate``, a flag ``k`` (true/false) the share ``k_rate``; text and lists are left out."""
     if not per_episode:
         return {}
     out = {}
-    for k in per_episode[0]:
+    for k, v0 in per_episode[0].items():
+        if not isinstance(v0, (int, float)):
+            continue
         vals = np.array([e[k] for e in per_episode], np.float64)
-        out["fall_rate" if k == "fell" else k] = _nanmean(vals)
+        name = "fall_rate" if k == "fell" else (f"{k}_rate" if isinstance(v0, bool) else k)
+        out[name] = _nanmean(vals)
     out["episodes"] = float(len(per_episode))
     return out
 
@@ -267,6 +256,33 @@ def actuator_joint_order(n_act: int) -> list[int]:
     return [list(M.JOINTS).index(n) for n in M.LEG_JOINTS + M.ARM_JOINTS][:n_act]
 
 
+class ContactKinematics:
+    """What the gait analysis needs from one simulator state, read through an MjData of its own
+    (``mj_setState`` + ``mj_kinematics``): each contact sphere's lowest point in the world [m] and its spring's load
+    ``k·max(d, 0)`` [N] (``model.SPRINGS`` order), and the ten joint angles [rad] (``model.JOINTS`` order)."""
+
+    def __init__(self, model):
+        import mujoco
+
+        from exocrutch import model as M
+        from exocrutch.envs.core import STATE_SPEC
+
+        self.model, self.data, self.spec = model, mujoco.MjData(model), STATE_SPEC
+        self.idx = M.Indices.of(model)
+        self.radius = model.geom_size[self.idx.spring_geoms, 0]
+        self._spring_forces = M.spring_forces
+
+    def read(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        import mujoco
+
+        mujoco.mj_setState(self.model, self.data, state, self.spec)
+        mujoco.mj_kinematics(self.model, self.data)
+        lowest = self.data.geom_xpos[self.idx.spring_geoms].copy()
+        lowest[:, 2] -= self.radius
+        load = np.maximum(self._spring_forces(self.model, self.data, self.idx), 0.0)
+        return lowest, load, self.data.qpos[self.idx.joint_qpos].copy()
+
+
 def rollout(policy, env, seed: int, max_steps: int = EPISODE_STEPS, frame_every: int = 0,
             deterministic: bool = True) -> tuple[Trajectory, list[np.ndarray]]:
     """Run one episode of ``policy`` (``.act(obs, deterministic)``) in ``env`` (an ExoCrutch env, possibly
@@ -283,6 +299,7 @@ def rollout(policy, env, seed: int, max_steps: int = EPISODE_STEPS, frame_every:
             "crutch_displacement_l", "crutch_force_r", "crutch_force_l", "foot_force_r", "foot_force_l")
     rec: dict[str, list] = {k: [] for k in keys}
     tau, omega, rew, rew_crutch = [], [], [], []
+    kinematics, contact = ContactKinematics(sim.model), []
     terminated = False
     for t in range(max_steps):
         action = policy.act(np.asarray(obs), deterministic=deterministic)
@@ -293,6 +310,7 @@ def rollout(policy, env, seed: int, max_steps: int = EPISODE_STEPS, frame_every:
         rew_crutch.append(float(info.get("reward_crutch_reaction_force", np.nan)))
         tau.append(np.array(sim.torque[0], np.float64))
         omega.append(np.array(sim.qvel()[0, qv_idx], np.float64))
+        contact.append(kinematics.read(sim.state[0]))
         if frame_every and (t + 1) % frame_every == 0:
             frames.append(env.render())
         if term:
@@ -301,11 +319,14 @@ def rollout(policy, env, seed: int, max_steps: int = EPISODE_STEPS, frame_every:
         if trunc:
             break
     cfg = base.config
+    lowest, load, angle = (np.asarray([c[i] for c in contact]) for i in range(3))
     tr = Trajectory(dt=float(sim.dt), body_weight=float(sim.body_weight), **{k: np.asarray(v) for k, v in rec.items()},
                     torque=np.asarray(tau).reshape(-1, sim.n_act), joint_velocity=np.asarray(omega).reshape(-1, sim.n_act),
                     x0=float(info0.get("x_position", 0.0)), terminated=terminated, seed=int(seed),
                     desired_velocity=float(cfg.desired_velocity), orientation_target=float(cfg.orientation_target),
-                    extra={"reward": np.asarray(rew), "reward_crutch_reaction_force": np.asarray(rew_crutch)})
+                    contact_position=lowest.reshape(-1, sim.idx.spring_geoms.size, 3),
+                    contact_load=load.reshape(-1, sim.idx.spring_geoms.size),
+                    joint_angle=angle.reshape(-1, sim.idx.joint_qpos.size), extra={"reward": np.asarray(rew), "reward_crutch_reaction_force": np.asarray(rew_crutch)})
     return tr, frames
 
 
@@ -364,12 +385,15 @@ def eval_seeds(episodes: int, seeds: Iterable[int] | None = None) -> list[int]:
 
 
 def evaluate_run(run_dir: str | Path, episodes: int = 5, seeds: Iterable[int] | None = None,
-                 max_steps: int = EPISODE_STEPS, weight: float = METRIC_WEIGHT, write: bool = True,
-                 progress: bool = True, save_trajectories: bool = False) -> dict[str, Any]:
+                 max_steps: int = EPISODE_STEPS, weight: float = EVALUATION_CRUTCH_WEIGHT, write: bool = True,
+                 progress: bool = True, save_trajectories: bool = False,
+                 criteria: G.GaitCriteria | None = None) -> dict[str, Any]:
     """Evaluate ``run_dir/policy.pt`` deterministically (mean action, frozen observation normalisation) over
-    ``episodes`` episodes with fixed reset seeds; write ``evaluation.json`` and ``evaluation.csv``."""
+    ``episodes`` episodes with fixed reset seeds, each with the gait analysis under ``criteria``; write
+    ``evaluation.json`` and ``evaluation.csv``."""
     from exocrutch.ppo import load_policy
 
+    criteria = criteria or G.GaitCriteria()
     run_dir = check_run(run_dir)
     try:
         policy = load_policy(run_dir / "policy.pt")
@@ -385,9 +409,8 @@ def evaluate_run(run_dir: str | Path, episodes: int = 5, seeds: Iterable[int] | 
             it = tqdm(seed_list, desc=f"evaluate {run_dir.name}", unit="ep", leave=False)
         for i, s in enumerate(it):
             tr, _ = rollout(policy, env, s, max_steps)
-            m = episode_metrics(tr, weight)
-            m["seed"] = float(s)
-            per_ep.append(m)
+            gait = G.analyse(tr, criteria)
+            per_ep.append({**episode_metrics(tr, weight), **gait.metrics, "seed": float(s), **gait.summary()})
             if save_trajectories:
                 tr.save_npz(run_dir / f"eval_traj_{i}.npz")
         env_cfg = env.unwrapped.config.to_dict()
@@ -397,18 +420,27 @@ def evaluate_run(run_dir: str | Path, episodes: int = 5, seeds: Iterable[int] | 
     result = {"run": str(run_dir), "metric_weight": weight, "max_steps": max_steps, "seeds": seed_list,
               "deterministic": True, "env_config": _jsonable(env_cfg),
               "trained_w_crutch_reaction_force": (env_cfg.get("scales") or {}).get("crutch_reaction_force"),
-              "policy_iteration": policy.meta.get("iteration"), "metrics": summary, "episodes": per_ep}
+              "policy_iteration": policy.meta.get("iteration"), "metrics": summary,
+              "gait": G.summarise(per_ep, criteria), "episodes": per_ep}
     if write:
-        (run_dir / "evaluation.json").write_text(json.dumps(_jsonable(result), indent=2))
-        with (run_dir / "evaluation.csv").open("w", newline="") as f:
-            cols = ["episode"] + list(per_ep[0].keys())
-            w = csv.DictWriter(f, fieldnames=cols)
-            w.writeheader()
-            for i, e in enumerate(per_ep):
-                w.writerow({"episode": i, **e})
-            w.writerow({"episode": "mean", **{k: summary.get("fall_rate" if k == "fell" else k, "")
-                                              for k in per_ep[0] if k != "seed"}})
+        write_evaluation(run_dir, result)
     return result
+
+
+def write_evaluation(run_dir: Path, result: dict[str, Any]) -> None:
+    """``evaluation.json`` (everything) and ``evaluation.csv`` (one row per episode, then the means)."""
+    per_ep, summary = result["episodes"], result["metrics"]
+    (run_dir / "evaluation.json").write_text(json.dumps(_jsonable(result), indent=2))
+    with (run_dir / "evaluation.csv").open("w", newline="") as f:
+        cols = ["episode"] + list(per_ep[0].keys())
+        w = csv.DictWriter(f, fieldnames=cols)
+        w.writeheader()
+        for i, e in enumerate(per_ep):
+            w.writerow({"episode": i, **e, "gait_failed": " ".join(e.get("gait_failed", []))})
+        w.writerow({"episode": "mean", **{k: summary.get("fall_rate" if k == "fell" else k, "")
+                                          for k in per_ep[0] if k != "seed"},
+                    "pattern": result["gait"]["pattern"], "crutch_gait": summary.get("crutch_gait_rate", ""),
+                    "gait_failed": ""})
 
 
 def read_evaluation(run_dir: Path) -> dict | None:

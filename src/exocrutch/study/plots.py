@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from exocrutch import EVALUATION_CRUTCH_WEIGHT
+
 from .sweep import SweepError, sweep_runs
 from .table import label
 
@@ -86,11 +88,17 @@ def _grouped(sweep_dir, weights: list[float] | None = None) -> dict[float, list[
     return dict(sorted(g.items(), key=lambda kv: (kv[0] == 0.0, -kv[0])))
 
 
-def _grid(n: int):
+def pyplot():
+    """matplotlib's pyplot on the headless Agg backend."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def _grid(n: int):
+    plt = pyplot()
     cols = 2 if n > 1 else 1
     rows = math.ceil(n / cols)
     fig, axes = plt.subplots(rows, cols, figsize=(6.0 * cols, 3.6 * rows), squeeze=False, sharex=True)
@@ -119,13 +127,14 @@ def plot_returns(sweep_dir: str | Path, out: str | Path, window: int = PAPER_WIN
     axes[0].legend(fontsize=8, loc="lower right")
     fig.suptitle("Average cumulative return during training (cf. Fig. 4)")
     fig.tight_layout()
-    return _save(plt, fig, out)
+    return save_figure(plt, fig, out)
 
 
 def crutch_series(prog: dict[str, np.ndarray], weight: float) -> tuple[np.ndarray | None, str]:
     """Per-iteration crutch load series of one run and its y label. A force column if the trainer logs one;
-    else the episode sum of ``reward_crutch_reaction_force`` turned into the §III cost per step at
-    w = 4e4 (``−r · 4e4 / w / episode length``), undefined for the baseline (w = 0: the term is 0)."""
+    else the episode sum of ``reward_crutch_reaction_force`` turned into the §III cost per step at the test
+    weight ``W = EVALUATION_CRUTCH_WEIGHT`` (``−r · W / w / episode length``), undefined for the baseline (w = 0:
+    the term is 0)."""
     for c in FORCE_COLUMNS:
         if c in prog:
             return prog[c], c
@@ -133,20 +142,17 @@ def crutch_series(prog: dict[str, np.ndarray], weight: float) -> tuple[np.ndarra
         return None, ""
     length = prog.get("ep_length_mean")
     with np.errstate(invalid="ignore", divide="ignore"):
-        y = -prog[CRUTCH_TERM] * (4e4 / weight)
+        y = -prog[CRUTCH_TERM] * (EVALUATION_CRUTCH_WEIGHT / weight)
         if length is not None:
             y = y / length
-    return y, "crutch cost per step at w = 4e4"
+    return y, f"crutch cost per step at {label(EVALUATION_CRUTCH_WEIGHT)}"
 
 
 def plot_crutch(sweep_dir: str | Path, out: str | Path, window: int = PAPER_WINDOW,
                 weights: list[float] | None = None) -> Path:
     """Crutch load during training: smoothed per-iteration series, one line (mean ± std over seeds) per
     weight."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     groups = _grouped(sweep_dir, weights)
     fig, ax = plt.subplots(figsize=(7.5, 4.2))
     ylabel, missing = "", []
@@ -173,10 +179,10 @@ def plot_crutch(sweep_dir: str | Path, out: str | Path, window: int = PAPER_WIND
     if ax.lines:
         ax.legend(fontsize=8)
     fig.tight_layout()
-    return _save(plt, fig, out)
+    return save_figure(plt, fig, out)
 
 
-def _save(plt, fig, out) -> Path:
+def save_figure(plt, fig, out) -> Path:
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)

@@ -1,4 +1,5 @@
-"""One self-contained HTML page for a sweep: Table V, Fig. 4, the crutch figure, a gait strip, the configs."""
+"""One self-contained HTML page for a sweep: Table V, the gait analysis (per-policy verdicts, footfall diagram,
+gait-cycle angles, annotated gait strip), Fig. 4, the crutch figure, the configs."""
 
 from __future__ import annotations
 
@@ -10,9 +11,12 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
+from exocrutch import EPISODE_STEPS, EVALUATION_CRUTCH_WEIGHT
+
 from .evaluate import TABLE_V, read_evaluation
 from .sweep import load_manifest, sweep_runs
-from .table import EXTRA, TABLE_V_FMT, label, make_table
+from .table import (CRUTCH_COLUMNS, EXTRA, GAIT_COLUMNS, TABLE_V_FMT, collect, failed_text, gait_rows, gait_verdict_cell, label,
+                    make_table, reduction_cell, verdict_text)
 
 CSS = """body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
 table{border-collapse:collapse;margin:1em 0;font-size:0.9em}th,td{border:1px solid #bbb;padding:4px 8px;
@@ -30,13 +34,13 @@ def _cell(m: float, s: float, f: str) -> str:
 
 
 def rows_to_html(rows: list[dict[str, Any]]) -> str:
-    head = ["Experiment", "Seeds"] + [h for _, h in TABLE_V] + ["Crutch cost reduction (%) [95% CI]"]
+    head = ["Experiment", "Seeds"] + [h for _, h in TABLE_V] + [
+        "Crutch cost reduction (%) [95% CI]", "Crutch gait (policies)", "Reduction among crutch-gait policies (%)"]
     out = ["<table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in head) + "</tr>"]
     for r in rows:
-        red = "–" if r["weight"] == 0 or not math.isfinite(r["cost_reduction_pct"]) else (
-            f"{r['cost_reduction_pct']:.1f} [{r['cost_reduction_lo']:.1f}, {r['cost_reduction_hi']:.1f}]")
         cells = [r["experiment"], str(r["seeds"])] + [
-            _cell(r[f"{k}_mean"], r[f"{k}_std"], TABLE_V_FMT[k]) for k, _ in TABLE_V] + [red]
+            _cell(r[f"{k}_mean"], r[f"{k}_std"], TABLE_V_FMT[k]) for k, _ in TABLE_V] + [
+            reduction_cell(r), gait_verdict_cell(r), reduction_cell(r, "_gait")]
         out.append("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in cells) + "</tr>")
     out.append("</table>")
     paper = [r for r in rows if math.isfinite(r.get("paper_crutch_cost", float("nan")))]
@@ -56,10 +60,41 @@ def rows_to_html(rows: list[dict[str, Any]]) -> str:
     return "\n".join(out)
 
 
+def gait_to_html(gait: list[dict[str, Any]], criteria: dict | None) -> str:
+    """The per-policy gait tables (feet with pattern and verdict; crutches) and the thresholds they were judged by."""
+    feet = ["Run"] + [h for h, _ in GAIT_COLUMNS] + ["Pattern", "Crutch gait", "Failed criteria (episodes)"]
+    out = ["<p class='note'>Feet (mean over each policy's evaluation episodes):</p>",
+           _html_table(feet, [[r["run"]] + [cell(r["metrics"]) for _, cell in GAIT_COLUMNS]
+                              + [r["pattern"], verdict_text(r), failed_text(r)] for r in gait]),
+           "<p class='note'>Crutches, right / left:</p>",
+           _html_table(["Run"] + [h for h, _ in CRUTCH_COLUMNS],
+                       [[r["run"]] + [cell(r["metrics"]) for _, cell in CRUTCH_COLUMNS] for r in gait])]
+    if criteria:
+        out.append("<p class='note'>Crutch gait = in every evaluation episode: no fall; |mean CoM speed − "
+                   f"desired| ≤ {criteria['speed_tolerance']:g} m/s; step length ≥ {criteria['min_step_length']:g} m; "
+                   f"cadence ≤ {criteria['max_cadence']:g} steps/min; swing clearance ≥ "
+                   f"{criteria['min_swing_clearance_cm']:g} cm; foot slip ≤ {criteria['max_foot_slip_cm_per_step']:g} "
+                   f"cm per step; each crutch lands ahead of the pelvis in ≥ {100 * criteria['crutch_landing_share']:g} % "
+                   f"of strides and its tip never rises above {criteria['max_crutch_lift']:g} m; a named pattern "
+                   "(four-point, two-point, swing-to, swing-through), not <i>none</i>. Events: a support is loaded "
+                   f"above {100 * criteria['touchdown_bw']:g} % body weight until below "
+                   f"{100 * criteria['liftoff_bw']:g} %, phases shorter than {1000 * criteria['min_phase_s']:g} ms "
+                   "merged. Reasons and sources: docs/paper.md (Gait analysis).</p>")
+    return "\n".join(out)
+
+
+def _html_table(head: list[str], rows: list[list[str]]) -> str:
+    out = ["<table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in head) + "</tr>"]
+    out += ["<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in cells) + "</tr>" for cells in rows]
+    return "\n".join(out + ["</table>"])
+
+
 def pick_gait_run(sweep_dir: Path) -> Path | None:
-    """The run shown in the gait strip: like Fig. 5, the largest weight; among its seeds the lowest
-    evaluated crutch cost (else the first seed)."""
+    """The run shown in the gait pictures: like Fig. 5, the largest weight, among the crutch-gait policies if
+    there are any; among its seeds the lowest evaluated crutch cost (else the first seed)."""
     runs = [r for r in sweep_runs(sweep_dir) if (Path(r["dir"]) / "policy.pt").is_file()]
+    walking = [r for r in runs if ((read_evaluation(r["dir"]) or {}).get("gait") or {}).get("crutch_gait")]
+    runs = walking or runs
     if not runs:
         return None
     w = max(r["weight"] for r in runs)
@@ -73,10 +108,48 @@ def pick_gait_run(sweep_dir: Path) -> Path | None:
     return Path(sorted(cand, key=cost)[0]["dir"])
 
 
+def gait_pictures(sweep_dir: Path, gait_run: Path, render: bool, render_seconds: float, max_steps: int,
+                  progress: bool) -> dict[str, Path]:
+    """The gait run's pictures, in the sweep folder: the gait strip (``exocrutch render RUN --out SWEEP``; rendered
+    when missing and ``render``; its title names the run it shows), and the footfall diagram and gait-cycle
+    angles, made again from a rollout of the run's evaluation episode."""
+    from .gait import analyse_run, render_run
+
+    strip = sweep_dir / "gait_strip.png"
+    if not strip.is_file() and render:
+        render_run(gait_run, sweep_dir, seconds=render_seconds, video=False, progress=progress)
+    made = analyse_run(gait_run, sweep_dir, steps=max_steps)
+    return made | ({"strip": strip} if strip.is_file() else {})
+
+
+def gait_section(sweep_dir: Path, gait_run: Path | None, pictures: dict[str, Path]) -> list[str]:
+    """The report's gait analysis: how many policies walk with a crutch gait, the per-policy table, the
+    thresholds, the footfall diagram, the gait-cycle angles and the annotated gait strip."""
+    gait = gait_rows(collect(sweep_dir, evaluate_missing=False, progress=False))
+    known = [g for g in gait if g["crutch_gait"] is not None]
+    walking = [g["run"] for g in known if g["crutch_gait"]]
+    criteria = next((ev["gait"]["criteria"] for r in sweep_runs(sweep_dir)
+                     if (ev := read_evaluation(r["dir"])) and ev.get("gait")), None)
+    parts = ["<h2>Gait analysis: a crutch gait, or not?</h2>",
+             f"<p><b>{len(walking)} of {len(known)} analysed policies walk with a crutch gait"
+             + (f": {html.escape(', '.join(walking))}" if walking else "") + ".</b> Crutch-force figures of a "
+             "policy that does not walk with a crutch gait do not describe crutch loads in walking.</p>",
+             gait_to_html(gait, criteria)]
+    if gait_run is None:
+        return parts
+    name = html.escape(gait_run.name)
+    parts += [f"<h3>Footfall (support) diagram ({name})</h3>", img_tag(pictures["footfall"], "footfall diagram"),
+              f"<h3>Joint angles over the gait cycle ({name})</h3>", img_tag(pictures["gait_cycle"], "gait cycle")]
+    if "strip" in pictures:
+        parts += ["<h3>Fig. 5: gait sequence</h3>", img_tag(pictures["strip"], "gait strip")]
+    return parts
+
+
 def make_report(sweep_dir: str | Path, out: str | Path | None = None, evaluate_missing: bool = True,
-                render: bool = True, episodes: int = 5, max_steps: int = 2000, progress: bool = True,
+                render: bool = True, episodes: int = 5, max_steps: int = EPISODE_STEPS, progress: bool = True,
                 render_seconds: float = 4.0) -> Path:
-    """Write ``report.html`` (default in the sweep folder); table/figures/strip are (re)made on the way."""
+    """Write ``report.html`` (default in the sweep folder); table/figures/gait pictures are (re)made on the way
+    (the gait strip only when missing)."""
     from .plots import make_plots
 
     sweep_dir = Path(sweep_dir)
@@ -85,14 +158,7 @@ def make_report(sweep_dir: str | Path, out: str | Path | None = None, evaluate_m
                              max_steps=max_steps, progress=progress)
     figs = make_plots(sweep_dir)
     gait_run = pick_gait_run(sweep_dir)
-    strip = None
-    if gait_run is not None:
-        strip = gait_run / "gait_strip.png"
-        if not strip.is_file() and render:
-            from .gait import render_run
-            render_run(gait_run, seconds=render_seconds, video=False, progress=progress)
-        if not strip.is_file():
-            strip = None
+    pictures = gait_pictures(sweep_dir, gait_run, render, render_seconds, max_steps, progress) if gait_run else {}
     configs = {}
     for r in sweep_runs(sweep_dir):
         p = Path(r["dir"]) / "config.yaml"
@@ -112,13 +178,12 @@ def make_report(sweep_dir: str | Path, out: str | Path | None = None, evaluate_m
              f"{html.escape(', '.join(str(s) for s in man.get('seeds', [])))}.</p>",
              "<h2>Table V: comparison of the agents</h2>",
              "<p class='note'>Deterministic policy (mean action), frozen observation normalisation; mean ± std over "
-             "seeds. Crutch cost: per step 4·10⁴ (d_r² + d_l²), the same weight for every agent (§III). "
-             "Reduction: 100 (1 − cost / baseline cost), 95 % percentile bootstrap over seeds.</p>",
-             rows_to_html(rows),
+             f"seeds. Crutch cost: per step {EVALUATION_CRUTCH_WEIGHT:g} (d_r² + d_l²), the same weight for every "
+             "agent (§III). Reduction: 100 (1 − cost / baseline cost), 95 % percentile bootstrap over seeds; over "
+             "all policies, and over the crutch-gait policies of both groups only (see the gait analysis).</p>",
+             rows_to_html(rows), *gait_section(sweep_dir, gait_run, pictures),
              "<h2>Fig. 4: cumulative reward during training</h2>", img_tag(figs[0], "Fig. 4"),
              "<h2>Crutch load during training</h2>", img_tag(figs[1], "crutch load during training")]
-    if strip is not None:
-        parts += [f"<h2>Fig. 5: gait sequence ({html.escape(gait_run.name)})</h2>", img_tag(strip, "gait strip")]
     parts.append("<h2>Runs</h2><table><tr><th>Run</th><th>Weight</th><th>Seed</th><th>Status</th><th>Error</th></tr>")
     for r in man.get("runs", []):
         parts.append(f"<tr><td>{html.escape(r['name'])}</td><td>{r['weight']:g}</td><td>{r['seed']}</td>"
