@@ -200,6 +200,53 @@ def test_swing_gaits_are_named_by_foot_placement():
         assert ga.metrics["step_length"] == pytest.approx(0.4)  # both feet at once: from landing to landing
 
 
+def test_the_envs_reference_four_point_gait_is_a_crutch_gait():
+    """The environment's own reference four-point gait (``envs.reference``, solved on the model), played
+    kinematically with each support loaded while the reference has it on the ground: the analysis reads it through
+    the model's real geometry as a four-point crutch gait with the reference's step length and cadence."""
+    import mujoco
+
+    from exocrutch.envs.config import EnvConfig
+    from exocrutch.envs.core import STATE_SPEC, Sim
+    from exocrutch.envs.reference import SUPPORTS as REFERENCE_ORDER
+    from exocrutch.envs.reference import in_stance
+
+    cfg = EnvConfig.from_preset("gait")
+    sim = Sim(cfg)
+    ref, model = sim.ref, sim.model
+    steps = 2000
+    t = np.arange(1, steps + 1) * sim.dt
+    joints, _ = ref.at(t / ref.period)
+    kinematics, data, state = E.ContactKinematics(model), mujoco.MjData(model), np.zeros(sim.nstate)
+    pos, angle = np.zeros((steps, len(M.SPRINGS), 3)), np.zeros((steps, len(M.JOINTS)))
+    for k in range(steps):
+        data.qpos[:3] = [ref.velocity * t[k], 0.0, ref.root_height]
+        data.qpos[3:7] = ref.root_quat
+        data.qpos[sim.idx.joint_qpos] = joints[k]
+        mujoco.mj_getState(model, data, state, STATE_SPEC)
+        pos[k], _, angle[k] = kinematics.read(state)
+    load = np.zeros((steps, len(M.SPRINGS)))
+    for j, s in enumerate(REFERENCE_ORDER):
+        pts = list(G.SUPPORT_POINTS[s])
+        load[:, pts] = np.where(in_stance(t / ref.period)[:, j], 0.25 * sim.body_weight / len(pts), 0.0)[:, None]
+    z1 = np.zeros(steps)
+    tr = E.Trajectory(dt=sim.dt, body_weight=sim.body_weight, x_velocity=z1 + ref.velocity,
+                      x_position=ref.velocity * t, y_position=z1, trunk_pitch=z1, crutch_displacement_r=z1,
+                      crutch_displacement_l=z1, crutch_force_r=load[:, 8], crutch_force_l=load[:, 9],
+                      foot_force_r=load[:, :4].sum(1), foot_force_l=load[:, 4:8].sum(1), torque=z1[:, None],
+                      joint_velocity=z1[:, None], desired_velocity=cfg.desired_velocity, contact_position=pos,
+                      contact_load=load, joint_angle=angle)
+    ga = G.analyse(tr)
+    assert ga.pattern == "four-point"
+    assert ga.metrics["step_length"] == pytest.approx(cfg.step_length, abs=0.01)
+    assert ga.metrics["stride_length"] == pytest.approx(2 * cfg.step_length, abs=0.01)
+    assert ga.metrics["cadence"] == pytest.approx(60 * 2 / ref.period, abs=3.0)  # two steps per cycle
+    assert ga.metrics["swing_clearance_cm"] > 2.0 and ga.metrics["foot_slip_cm_per_step"] < 0.5
+    assert ga.metrics["crutch_r_max_lift"] == pytest.approx(cfg.crutch_lift, abs=0.01)
+    assert ga.metrics["crutch_l_ahead_of_pelvis"] > 0
+    assert ga.crutch_gait, ga.failed
+
+
 def test_criteria_overrides_and_bad_values():
     c = G.GaitCriteria.from_overrides(["min_step_length=0.15", "mid_swing=0.3,0.7", "min_cycles=3"])
     assert c.min_step_length == 0.15 and c.mid_swing == (0.3, 0.7) and c.min_cycles == 3

@@ -257,6 +257,9 @@ def test_evaluate_table_plot_report(local_sweep, tmp_path):
     md, rows, paths = T.make_table(root, progress=False, n_boot=500, **EVAL)
     assert [p.name for p in paths] == ["table.md", "table.csv", "gait.csv"]
     assert all(p.stat().st_size > 0 for p in paths)
+    gait_csv = paths[2].read_text().splitlines()
+    cols = gait_csv[0].split(",")
+    assert len(gait_csv) == 5 and len(cols) == len(set(cols)) and {"run", "crutch_gait", "step_length"} <= set(cols)
     assert [r["weight"] for r in rows] == [0.0, 1e4] and [r["seeds"] for r in rows] == [2, 2]
     for r in rows:
         costs = [json.loads((root / f"w{r['weight']:g}-s{s}" / "evaluation.json").read_text())["metrics"]["crutch_cost"]

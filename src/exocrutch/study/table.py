@@ -225,11 +225,12 @@ def gait_markdown(rows: list[dict[str, Any]]) -> str:
 
 
 def write_gait_csv(rows: list[dict[str, Any]], path: Path) -> Path:
-    keys = sorted({k for r in rows for k in r["metrics"]})
+    """One row per policy: its verdict, pattern, failed criteria (name:episodes) and every metric's mean."""
+    head = ["run", "weight", "seed", "pattern", "crutch_gait", "crutch_gait_episodes", "episodes", "failed"]
+    keys = sorted({k for r in rows for k in r["metrics"]} - set(head))
     with Path(path).open("w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["run", "weight", "seed", "pattern", "crutch_gait", "crutch_gait_episodes", "episodes", "failed"]
-                   + keys)
+        w.writerow(head + keys)
         for r in rows:
             w.writerow([r["run"], r["weight"], r["seed"], r["pattern"], r["crutch_gait"], r["crutch_gait_episodes"],
                         r["episodes"], " ".join(f"{k}:{n}" for k, n in r["failed"].items())]
