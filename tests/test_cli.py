@@ -105,6 +105,8 @@ def test_every_command_refuses_bad_input_in_one_line(sweep, tmp_path, capsys, mo
         (["evaluate", run, "--episodes", "0"], "--episodes 0 must be >= 1"),
         (["evaluate", run, "--seeds", "a,b"], "not a comma-separated list"),
         (["evaluate", run, "--weight", "-1"], "--weight -1 must be >= 0"),
+        (["evaluate", run, "--gait", "min_step=0.1"], "unknown gait criterion 'min_step=0.1'"),
+        (["evaluate", run, "--gait", "max_cadence=fast"], "'fast' is not a number"),
         # table
         (["table", nope], "sweep folder not found"),
         (["table", bare], "neither a sweep nor a run folder"),
