@@ -14,14 +14,15 @@ class EnvConfigError(ValueError):
 PAPER_TERMS = ("walk", "walk_straight", "dont_fall", "action", "orientation", "flat_contact",
                "crutch_reaction_force", "hip_angle", "ensure_crutch_contact")
 #: Terms beyond the paper, for the reference gait (``reference="four_point"``); weight 0 unless a preset sets it
-GAIT_TERMS = ("imitation", "end_effector", "support")
+GAIT_TERMS = ("imitation", "end_effector", "support", "foot_slip")
 TERMS = PAPER_TERMS + GAIT_TERMS
 
 #: The paper's weights (§II-E): eq. 6 w_walk = 1, eq. 7 1, eq. 8 the alive bonus 5, the action cost 0.1, eq. 9
 #: 8, eq. 10 10, eq. 15 4·10⁴ (Table IV agent 1; 0 = the baseline), eq. 16 and eq. 17 the penalties 2.
 PAPER_SCALES = {"walk": 1.0, "walk_straight": 1.0, "dont_fall": 5.0, "action": 0.1, "orientation": 8.0,
                 "flat_contact": 10.0, "crutch_reaction_force": 4.0e4, "hip_angle": 2.0,
-                "ensure_crutch_contact": 2.0, "imitation": 0.0, "end_effector": 0.0, "support": 0.0}
+                "ensure_crutch_contact": 2.0, "imitation": 0.0, "end_effector": 0.0, "support": 0.0,
+                "foot_slip": 0.0}
 
 
 def _check_nonnegative(name: str, v) -> None:
@@ -182,5 +183,5 @@ PRESETS: dict[str, dict] = {
     "gait": {"c_walk": 100.0, "action_mode": "pd", "healthy_pitch_range": (-0.3, 1.2), "reference": "four_point",
              "pd_action_scale": 0.3, "pd_leg_action_scale": 0.1, "pd_leg_stiffness": 1000.0, "pd_leg_damping": 50.0, "pd_arm_stiffness": 300.0,
              "pd_arm_damping": 10.0, "crutch_tip_lateral": 0.15,
-             "scales": {"walk": 5.0, "imitation": 5.0, "end_effector": 5.0, "support": 3.0}},
+             "scales": {"walk": 5.0, "imitation": 5.0, "end_effector": 5.0, "support": 3.0, "foot_slip": 10.0}},
 }

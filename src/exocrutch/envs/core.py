@@ -156,6 +156,8 @@ class Sim:
         self.ref = reference_gait(cfg)
         self.phase = np.zeros(self.n)  # of the reference gait, in cycles
         self.support_places = np.zeros((self.n, 4, 2))  # feet and crutch tips: forward of the pelvis, height
+        self.foot_sphere_xy = np.zeros((self.n, 8, 2))  # the foot spheres on the floor plane, now and a step ago
+        self.foot_sphere_xy_before = np.zeros((self.n, 8, 2))
         if self.ref is not None:  # reference columns of the actuated joints, in actuator order
             self._ref_cols = np.array([list(M.JOINTS).index(m.actuator(int(a)).name) for a in self.actuated])
         self.obs_dim = sum(size for _, size, _ in observation_layout(self.n_act, self.ref is not None))
@@ -191,6 +193,7 @@ class Sim:
         self.torque[i] = 0.0
         self._compute_derived(np.array([i]))
         self.com_before[i] = self.com[i]  # zero CoM velocity until the first step
+        self.foot_sphere_xy_before[i] = self.foot_sphere_xy[i]
 
     def _reference_state(self, i: int, s: np.ndarray, rng: np.random.Generator) -> None:
         """Overwrite state ``s`` with the reference gait at a random phase (RSI) or phase 0, noise kept."""
@@ -234,6 +237,7 @@ class Sim:
             q, qd = self.qpos()[:, self._act_qpos], self.qvel()[:, self._act_qvel]
             self.torque = np.clip(self._kp * (ctrl - q) - self._kd * qd, -self.limits, self.limits)
         self.com_before = self.com.copy()
+        self.foot_sphere_xy_before = self.foot_sphere_xy.copy()
         ok = np.flatnonzero(~unstable)
         self._compute_derived(ok)
         return unstable
@@ -250,6 +254,7 @@ class Sim:
             self._derived[i, 10 * len(SEGMENTS):] = d.cvel[self._seg].ravel()
             if self.ref is not None:
                 self.support_places[i] = support_places(m, d)
+                self.foot_sphere_xy[i] = d.geom_xpos[self.idx.spring_geoms[:8], :2]
 
     # ------------------------------------------------------------------ observation / quantities
     def observation(self) -> np.ndarray:
@@ -272,15 +277,19 @@ class Sim:
         """Tracking of the reference gait: joint-angle error and the support schedule (zeros without one)."""
         if self.ref is None:
             zero = np.zeros(self.n)
-            return {"phase": zero, "imitation_error": zero, "end_effector_error": zero, "support_match": zero}
+            return {"phase": zero, "imitation_error": zero, "end_effector_error": zero, "support_match": zero,
+                    "foot_slip_speed": zero}
         q_ref = self.ref.at(self.phase)[0]
         error = np.mean((qp[:, self.idx.joint_qpos] - q_ref) ** 2, axis=1)
         places = np.sum((self.support_places - self.ref.points_at(self.phase)) ** 2, axis=2).mean(axis=1)
         threshold = self.cfg.support_load_bw * self.body_weight
         loads = np.stack([forces[:, 0:4].sum(1), forces[:, 4:8].sum(1), forces[:, 8], forces[:, 9]], axis=1)
         match = np.mean((loads > threshold) == in_stance(self.phase), axis=1)
+        # floor speed of the foot spheres that are pressed down (legged_gym's feet slip)
+        pressed = forces[:, :8] > threshold
+        speed = np.linalg.norm(self.foot_sphere_xy - self.foot_sphere_xy_before, axis=2) / self.dt
         return {"phase": self.phase.copy(), "imitation_error": error, "end_effector_error": places,
-                "support_match": match}
+                "support_match": match, "foot_slip_speed": np.sum(pressed * speed, axis=1)}
 
     def quantities(self) -> dict:
         """The raw quantities the reward and ``info`` are made of, each an ``(N,)`` array."""

@@ -84,6 +84,12 @@ def r_end_effector(end_effector_error, sigma: float):
     return np.exp(-end_effector_error / sigma**2)
 
 
+def r_foot_slip(foot_slip_speed):
+    """Beyond the paper (legged_gym's feet-slip penalty): ``−Σ_k |v_xy,k|`` [m/s] over the foot spheres pressed
+    onto the floor (load above ``support_load_bw``)."""
+    return -foot_slip_speed
+
+
 def r_support(support_match):
     """Beyond the paper (a periodic contact reward, Siekmann et al.): the share of the four supports (feet,
     crutch tips) that are loaded exactly when the reference gait has them on the ground."""
@@ -109,6 +115,7 @@ def unweighted_terms(q: dict, action, cfg) -> dict:
         "imitation": r_imitation(q["imitation_error"], cfg.imitation_sigma),
         "end_effector": r_end_effector(q["end_effector_error"], cfg.end_effector_sigma),
         "support": r_support(q["support_match"]),
+        "foot_slip": r_foot_slip(q["foot_slip_speed"]),
     }
 
 
