@@ -67,7 +67,8 @@ def _q(**kw):
                 trunk_pitch=np.array([0.35]), foot_flat_r=np.array([0.0]), foot_flat_l=np.array([0.0]),
                 crutch_displacement_r=np.array([0.004]), crutch_displacement_l=np.array([0.0]),
                 hip_flexion_r=np.array([0.3]), hip_flexion_l=np.array([0.3]),
-                imitation_error=np.array([0.0]), end_effector_error=np.array([0.0]), support_match=np.array([0.0]))
+                imitation_error=np.array([0.0]), end_effector_error=np.array([0.0]), support_match=np.array([0.0]),
+                foot_slip_speed=np.array([0.0]))
     base.update({k: np.array([v], float) for k, v in kw.items()})
     return base
 

@@ -8,6 +8,7 @@ from exocrutch import model as M
 from exocrutch.envs import EnvConfig, EnvConfigError, ExoCrutchEnv, ExoCrutchVectorEnv
 from exocrutch.envs.core import compiled_model, reference_gait
 from exocrutch.envs.reference import SUPPORTS, in_stance
+from exocrutch.envs import rewards as R
 from exocrutch.envs.rewards import TERMS
 
 
@@ -154,3 +155,19 @@ def test_wider_crutch_tips_in_the_gait_preset():
         mujoco.mj_kinematics(m, d)
     tip = lambda m, d: abs(d.geom_xpos[m.geom("crutch_r").id][1])  # noqa: E731
     assert tip(wide, d_w) - tip(narrow, d_n) == pytest.approx(0.10, abs=5e-3)
+
+
+def test_foot_slip_speed_counts_only_pressed_spheres():
+    env = ExoCrutchEnv(preset="gait", reference_state_init=False)
+    env.reset(seed=0)
+    sim = env.sim
+    qp = sim.qpos()
+    springs = sim.idx.spring_qpos
+    qp[0, springs] = 0.0
+    qp[0, springs[0]] = 0.004  # right heel (medial) sphere pressed with 200 N, the other seven unloaded
+    sim.foot_sphere_xy_before[0] = sim.foot_sphere_xy[0]
+    sim.foot_sphere_xy[0, 0, 0] += 0.002  # the pressed sphere slid 2 mm in one 10 ms step: 0.2 m/s
+    sim.foot_sphere_xy[0, 5, 1] += 0.005  # an unloaded one moved too: not slip
+    q = sim.quantities()
+    assert q["foot_slip_speed"][0] == pytest.approx(0.2)
+    assert R.reward_terms(q, np.zeros((1, 10)), env.config)["foot_slip"][0] == pytest.approx(-10 * 0.2)
