@@ -151,10 +151,6 @@ class EnvConfig:
             raise EnvConfigError(f"unknown environment option(s) {', '.join(bad)}; allowed: {', '.join(allowed)}")
         return cls(**{**fields, **overrides, "scales": scales, "preset": preset})
 
-    def weight(self, term: str) -> float:
-        """``scales[term]``: the weight of one reward term."""
-        return self.scales[term]
-
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 

@@ -211,7 +211,7 @@ class Sim:
         ahead, plus ``pd_action_scale`` (legs: ``pd_leg_action_scale``) rad per unit of the (clipped) action."""
         base = self._target0
         if self.ref is not None:
-            base = self.ref.at(self.phase + self.dt / self.ref.period)[0][:, self._ref_cols]
+            base = self.ref.joints_at(self.phase + self.dt / self.ref.period)[:, self._ref_cols]
         return base + self._action_scale * action
 
     def step(self, action: np.ndarray) -> np.ndarray:
@@ -279,7 +279,7 @@ class Sim:
             zero = np.zeros(self.n)
             return {"phase": zero, "imitation_error": zero, "end_effector_error": zero, "support_match": zero,
                     "foot_slip_speed": zero}
-        q_ref = self.ref.at(self.phase)[0]
+        q_ref = self.ref.joints_at(self.phase)
         error = np.mean((qp[:, self.idx.joint_qpos] - q_ref) ** 2, axis=1)
         places = np.sum((self.support_places - self.ref.points_at(self.phase)) ** 2, axis=2).mean(axis=1)
         threshold = self.cfg.support_load_bw * self.body_weight

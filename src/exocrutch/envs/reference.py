@@ -51,7 +51,11 @@ class GaitReference:
 
     def at(self, phase) -> tuple[np.ndarray, np.ndarray]:
         """Joint angles and velocities at ``phase`` (array (N,) in [0, 1)), linearly interpolated, periodic."""
-        return self._interpolate(self.joints, phase), self._interpolate(self.joint_velocities, phase)
+        return self.joints_at(phase), self._interpolate(self.joint_velocities, phase)
+
+    def joints_at(self, phase) -> np.ndarray:
+        """Joint angles (N, 10) at ``phase``: what the control loop needs every step (no velocities)."""
+        return self._interpolate(self.joints, phase)
 
     def points_at(self, phase) -> np.ndarray:
         """The supports' places (N, 4, 2) at ``phase``, as ``points``."""
