@@ -86,6 +86,16 @@ def test_gait_env_observes_the_clock_and_starts_on_the_reference():
     assert 0 < info["reward_end_effector"] <= 5.0
 
 
+def test_gait_clock_off_hides_the_phase_but_keeps_the_reference():
+    env = ExoCrutchEnv(preset="gait", gait_clock=False)
+    layout = dict((n, s) for n, s, _ in env.observation_layout)
+    assert "gait_clock" not in layout and env.observation_space.shape == (237,)
+    obs, info = env.reset(seed=3)
+    assert obs.shape == (237,) and info["imitation_error"] < 1e-4  # still reset on the reference (RSI)
+    with_clock, _ = ExoCrutchEnv(preset="gait").reset(seed=3)
+    np.testing.assert_array_equal(obs, with_clock[:-2])  # the same state, without its last two entries
+
+
 def test_zero_residual_tracks_the_reference_and_steps():
     env = ExoCrutchEnv(preset="gait", reference_state_init=False)
     env.reset(seed=0)

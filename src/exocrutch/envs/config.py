@@ -84,6 +84,9 @@ class EnvConfig:
     #: stance foot and the crutch tips when the other foot lifts
     foot_shift: float = -0.06
     reference_state_init: bool = True  # reset at a random phase of the reference (DeepMimic's RSI)
+    #: with a reference: the observation ends with sin, cos of the gait phase (False: the policy must infer
+    #: the phase from the body's state; for the ablation)
+    gait_clock: bool = True
     imitation_sigma: float = 0.2  # rad; r_imitation = exp(−mean (q − q_ref)² / σ²)
     end_effector_sigma: float = 0.05  # m; r_end_effector = exp(−mean |p − p_ref|² / σ²) over the four supports
     support_load_bw: float = 0.01  # a support carrying more than this share of body weight (8 N) is loaded

@@ -160,7 +160,8 @@ class Sim:
         self.foot_sphere_xy_before = np.zeros((self.n, 8, 2))
         if self.ref is not None:  # reference columns of the actuated joints, in actuator order
             self._ref_cols = np.array([list(M.JOINTS).index(m.actuator(int(a)).name) for a in self.actuated])
-        self.obs_dim = sum(size for _, size, _ in observation_layout(self.n_act, self.ref is not None))
+        self.has_clock = self.ref is not None and cfg.gait_clock
+        self.obs_dim = sum(size for _, size, _ in observation_layout(self.n_act, self.has_clock))
         self.body_weight = M.total_mass(m) * float(np.linalg.norm(m.opt.gravity))
         # state layout: [time, qpos, qvel, act, ...]
         self.q0, self.v0 = 1, 1 + m.nq
@@ -268,7 +269,7 @@ class Sim:
         return np.nan_to_num(obs, nan=0.0, posinf=1e6, neginf=-1e6).astype(np.float64)
 
     def _clock(self) -> list[np.ndarray]:
-        if self.ref is None:
+        if not self.has_clock:
             return []
         angle = 2 * np.pi * self.phase[:, None]
         return [np.sin(angle), np.cos(angle)]

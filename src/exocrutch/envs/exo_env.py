@@ -144,7 +144,7 @@ class ExoCrutchEnv(gym.Env):
 
     @property
     def observation_layout(self):
-        return observation_layout(self.sim.n_act, self.sim.ref is not None)
+        return observation_layout(self.sim.n_act, self.sim.has_clock)
 
     # ------------------------------------------------------------------ the MuJoCo state
     def set_state(self, qpos, qvel) -> None:
