@@ -180,4 +180,4 @@ def test_foot_slip_speed_counts_only_pressed_spheres():
     sim.foot_sphere_xy[0, 5, 1] += 0.005  # an unloaded one moved too: not slip
     q = sim.quantities()
     assert q["foot_slip_speed"][0] == pytest.approx(0.2)
-    assert R.reward_terms(q, np.zeros((1, 10)), env.config)["foot_slip"][0] == pytest.approx(-10 * 0.2)
+    assert R.reward_terms(q, np.zeros((1, 10)), env.config)["foot_slip"][0] == pytest.approx(-env.config.scales["foot_slip"] * 0.2)

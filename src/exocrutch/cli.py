@@ -278,6 +278,33 @@ def evaluate(
 
 
 @app.command()
+def select(
+    runs: list[Path] = typer.Argument(..., help="run folder(s) with checkpoints/ and config.yaml"),
+    episodes: int = typer.Option(3, help="validation episodes per checkpoint (reset seeds 20000, 20001, ...)"),
+    seeds: Optional[str] = typer.Option(None, help="explicit validation reset seeds instead, comma-separated"),
+    steps: int = typer.Option(EPISODE_STEPS, help="steps per episode"),
+    gait: list[str] = typer.Option([], "--gait", help="gait criterion NAME=VALUE; repeatable"),
+):
+    """Gait verdict of every kept checkpoint on validation episodes; the best one becomes policy.pt (then
+    run evaluate). Writes gait_checks.csv and selection.json (with the time to gait)."""
+    from exocrutch.study import GaitCriteria
+    from exocrutch.study.selection import describe, select_policy
+
+    _at_least(episodes=(episodes, 1), steps=(steps, 1))
+    seed_list = _numbers(seeds, int, "seeds")
+    try:
+        criteria = GaitCriteria.from_overrides(gait)
+        for r in runs:
+            if not r.is_dir() or not any((r / "checkpoints").glob("ckpt_*.pt")):
+                _fail(f"{r}: not a run folder with checkpoints (checkpoints/ckpt_*.pt)")
+        for r in runs:
+            sel = select_policy(r, episodes=episodes, seeds=seed_list, max_steps=steps, criteria=criteria)
+            typer.echo(describe(r, sel))
+    except _study_errors() as e:
+        _fail(str(e))
+
+
+@app.command()
 def table(
     sweep_dir: Path = typer.Argument(..., help="sweep folder (or one run folder)"),
     out: Optional[Path] = typer.Option(None, help="folder for table.md / table.csv (default: the sweep folder)"),

@@ -5,7 +5,7 @@ env_kwargs: {preset: gait, num_threads: 1}
 num_envs: 16                # 16 copies x 128 steps = 2048 steps per iteration, as the paper preset
 vec_env_fn: exocrutch.envs.vector:from_ppo_config
 seed: 0
-total_iterations: 1500       # 3.1 M steps
+total_iterations: 800        # 1.6 M steps; `exocrutch select` then picks the checkpoint that walks
 num_steps: 128
 clip_coef: 0.2
 update_epochs: 10
@@ -33,7 +33,7 @@ init_std: 0.5               # torque noise of +-50% of the motor limits at 100 H
 update_impl: fused
 torch_threads: 1
 checkpoint_every: 50
-keep_checkpoints: 3
+keep_checkpoints: 100       # all of them, for `exocrutch select` (~1 MB each)
 tensorboard: true
 progress_bar: true
 log_episode_means: [crutch_load_bw, x_velocity]   # per-episode means in progress.csv

@@ -90,6 +90,9 @@ class EnvConfig:
     imitation_sigma: float = 0.2  # rad; r_imitation = exp(−mean (q − q_ref)² / σ²)
     end_effector_sigma: float = 0.05  # m; r_end_effector = exp(−mean |p − p_ref|² / σ²) over the four supports
     support_load_bw: float = 0.01  # a support carrying more than this share of body weight (8 N) is loaded
+    #: in its stance a support counts as planted only above this share (39 N): the gait analysis's touchdown
+    #: threshold (GaitCriteria.touchdown_bw), so a crutch that merely touches, or taps twice, does not pass
+    support_stance_bw: float = 0.05
     #: the weight of each reward term (eq. 18: reward = Σ scales[k]·r_k); the paper's values by default. Any
     #: ``w_<term>=`` keyword of ``from_preset`` / ``gym.make`` sets ``scales[<term>]``.
     scales: dict = field(default_factory=lambda: dict(PAPER_SCALES))
@@ -98,7 +101,8 @@ class EnvConfig:
     NONNEGATIVE = ("frame_skip", "arm_pd_stiffness", "arm_pd_damping", "pd_leg_stiffness", "pd_leg_damping",
                    "pd_arm_stiffness", "pd_arm_damping", "pd_action_scale", "reset_noise_scale", "c_walk",
                    "crutch_contact_threshold", "step_length", "foot_lift", "crutch_lift", "pelvis_drop",
-                   "imitation_sigma", "end_effector_sigma", "support_load_bw")
+                   "imitation_sigma", "end_effector_sigma", "support_load_bw",
+                   "support_stance_bw")
 
     def __post_init__(self):
         for name in self.NONNEGATIVE:
@@ -182,5 +186,5 @@ PRESETS: dict[str, dict] = {
     "gait": {"c_walk": 100.0, "action_mode": "pd", "healthy_pitch_range": (-0.3, 1.2), "reference": "four_point",
              "pd_action_scale": 0.3, "pd_leg_action_scale": 0.1, "pd_leg_stiffness": 1000.0, "pd_leg_damping": 50.0, "pd_arm_stiffness": 300.0,
              "pd_arm_damping": 10.0, "crutch_tip_lateral": 0.15,
-             "scales": {"walk": 5.0, "imitation": 5.0, "end_effector": 5.0, "support": 3.0, "foot_slip": 10.0}},
+             "scales": {"walk": 5.0, "imitation": 5.0, "end_effector": 5.0, "support": 3.0, "foot_slip": 30.0}},
 }

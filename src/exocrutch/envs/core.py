@@ -285,7 +285,9 @@ class Sim:
         places = np.sum((self.support_places - self.ref.points_at(self.phase)) ** 2, axis=2).mean(axis=1)
         threshold = self.cfg.support_load_bw * self.body_weight
         loads = np.stack([forces[:, 0:4].sum(1), forces[:, 4:8].sum(1), forces[:, 8], forces[:, 9]], axis=1)
-        match = np.mean((loads > threshold) == in_stance(self.phase), axis=1)
+        stance = in_stance(self.phase)  # planted: above the stance threshold; in swing: below the unloaded one
+        planted = loads > self.cfg.support_stance_bw * self.body_weight
+        match = np.mean(np.where(stance, planted, loads <= threshold), axis=1)
         # floor speed of the foot spheres that are pressed down (legged_gym's feet slip)
         pressed = forces[:, :8] > threshold
         speed = np.linalg.norm(self.foot_sphere_xy - self.foot_sphere_xy_before, axis=2) / self.dt

@@ -92,7 +92,8 @@ def r_foot_slip(foot_slip_speed):
 
 def r_support(support_match):
     """Beyond the paper (a periodic contact reward, Siekmann et al.): the share of the four supports (feet,
-    crutch tips) that are loaded exactly when the reference gait has them on the ground."""
+    crutch tips) that are planted (above ``support_stance_bw``) when the reference gait has them on the ground
+    and unloaded (at most ``support_load_bw``) in their swing."""
     return support_match
 
 

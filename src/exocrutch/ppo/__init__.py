@@ -8,7 +8,7 @@
 from .config import CheckpointError, ConfigError, PPOConfig, parse_overrides
 from .export import export_onnx
 from .learner import entropy_coef
-from .policy import Policy, load_policy
+from .policy import Policy, checkpoint_policy, load_policy
 from .rollout import compute_gae
 from .trainer import TIMING_COLUMNS, TrainingInterrupted, make_vec_env, train
 
@@ -24,6 +24,6 @@ def preset_path(name: str):
     return p
 
 
-__all__ = ["PPOConfig", "ConfigError", "CheckpointError", "train", "load_policy", "Policy", "export_onnx",
+__all__ = ["PPOConfig", "ConfigError", "CheckpointError", "train", "load_policy", "checkpoint_policy", "Policy", "export_onnx",
            "make_vec_env", "compute_gae", "entropy_coef", "parse_overrides", "preset_path", "TIMING_COLUMNS",
            "TrainingInterrupted"]

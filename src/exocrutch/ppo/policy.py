@@ -12,7 +12,7 @@ import numpy as np
 import torch
 
 from .config import CheckpointError
-from .files import POLICY_FORMAT, load_tree, save_tree
+from .files import CHECKPOINT_FORMAT, POLICY_FORMAT, load_tree, save_tree
 from .networks import NetSpec, np_forward, preprocess_np, views
 from .normalize import ObsNormalizer
 
@@ -81,6 +81,26 @@ def load_policy(path: str | Path) -> Policy:
             raise CheckpointError(f"{path}: parameter shape {params.shape} does not match its network spec "
                                   f"({spec.num_params},)")
         return Policy(spec, params, d["obs_norm"], d["action_low"], d["action_high"], d.get("meta"))
+    except CheckpointError:
+        raise
+    except (KeyError, TypeError, ValueError, AttributeError) as e:
+        raise CheckpointError(f"{path} is missing or has a malformed entry ({type(e).__name__}: {e})") from None
+
+
+def checkpoint_policy(path: str | Path, action_low: np.ndarray, action_high: np.ndarray) -> Policy:
+    """The policy of a training checkpoint (``checkpoints/ckpt_*.pt``): what ``policy.pt`` would hold had
+    training stopped there. The checkpoint does not store the action bounds: pass the env's action space's."""
+    path = Path(path)
+    d = load_tree(path, CHECKPOINT_FORMAT)
+    try:
+        spec = NetSpec.from_dict(d["net_spec"])
+        params = np.asarray(d["learner"]["params"])
+        if params.shape != (spec.num_params,):
+            raise CheckpointError(f"{path}: parameter shape {params.shape} does not match its network spec "
+                                  f"({spec.num_params},)")
+        meta = {"env_id": d["config"].get("env_id"), "iteration": int(d["iteration"]),
+                "env_steps": int(d["env_steps"]), "config": d["config"]}
+        return Policy(spec, params, d["learner"]["obs_norm"], action_low, action_high, meta)
     except CheckpointError:
         raise
     except (KeyError, TypeError, ValueError, AttributeError) as e:
