@@ -107,6 +107,12 @@ def test_every_command_refuses_bad_input_in_one_line(sweep, tmp_path, capsys, mo
         (["evaluate", run, "--weight", "-1"], "--weight -1 must be >= 0"),
         (["evaluate", run, "--gait", "min_step=0.1"], "unknown gait criterion 'min_step=0.1'"),
         (["evaluate", run, "--gait", "max_cadence=fast"], "'fast' is not a number"),
+        # select
+        (["select", nope], "not a run folder with checkpoints"),
+        (["select", half], "not a run folder with checkpoints"),
+        (["select", run, "--episodes", "0"], "--episodes 0 must be >= 1"),
+        (["select", run, "--seeds", "a,b"], "not a comma-separated list"),
+        (["select", run, "--gait", "min_step=0.1"], "unknown gait criterion 'min_step=0.1'"),
         # table
         (["table", nope], "sweep folder not found"),
         (["table", bare], "neither a sweep nor a run folder"),
@@ -171,8 +177,8 @@ def test_bad_mujoco_gl_is_one_line_and_import_leaves_it_alone(tmp_path):
 def test_help_lists_every_command(capsys):
     code, out, _ = cli(["--help"], capsys)
     assert code == 0
-    for command in ("model", "train", "export", "convert", "sweep", "evaluate", "table", "plot", "render", "report",
-                    "play"):
+    for command in ("model", "train", "export", "convert", "sweep", "evaluate", "select", "table", "plot", "render",
+                    "report", "play"):
         assert command in out
 
 

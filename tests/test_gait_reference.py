@@ -122,6 +122,11 @@ def test_support_match_counts_supports_loaded_as_scheduled():
     assert sim.quantities()["support_match"][0] == 1.0
     qp[0, springs[8]] = 0.004  # the swinging crutch loaded: one of four supports off schedule
     assert sim.quantities()["support_match"][0] == 0.75
+    qp[0, springs[8]] = 0.0
+    qp[0, springs[9]] = 0.0008  # the planted crutch only touching (20 N, under 5 % of body weight): not planted
+    load = 0.0008 * sim.idx.spring_stiffness[9]
+    assert 0.01 * sim.body_weight < load < 0.05 * sim.body_weight  # loaded by the old rule, not planted by this
+    assert sim.quantities()["support_match"][0] == 0.75
 
 
 def test_gait_preset_vector_env_matches_single_env():

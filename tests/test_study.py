@@ -309,3 +309,67 @@ def test_render_strip_and_video(local_sweep, tmp_path):
     assert frames[0].shape[:2] == (48, 64)
     diffs = [np.abs(frames[i].astype(int) - frames[i + 1].astype(int)).mean() for i in range(len(frames) - 1)]
     assert np.abs(frames[0].astype(int) - frames[-1].astype(int)).mean() > 0.5 and max(diffs) > 0
+
+
+# =============================================================================================
+# choosing the policy by its gait on validation episodes (exocrutch select)
+# =============================================================================================
+@pytest.fixture(scope="module")
+def gait_run(tmp_path_factory):
+    """3 iterations of the gait preset, a checkpoint after each."""
+    from exocrutch.ppo import PPOConfig, preset_path, train
+
+    cfg = PPOConfig.from_yaml(preset_path("gait"), total_iterations=3, num_envs=2, num_steps=64,
+                              minibatch_size=64, update_epochs=1, checkpoint_every=1, tensorboard=False,
+                              progress_bar=False)
+    run = tmp_path_factory.mktemp("gait") / "run"
+    train(cfg, run)
+    return run
+
+
+def test_select_picks_the_checkpoint_that_passes_and_times_it(gait_run, monkeypatch):
+    from exocrutch.ppo import load_policy
+    from exocrutch.ppo.files import CHECKPOINT_FORMAT, load_tree
+    from exocrutch.study import selection as SEL
+
+    real = SEL.G.analyse
+    walks_at = {2}  # pretend only iteration 2's policy walks: the rule must find it, not the last one
+
+    def analyse(tr, criteria):
+        g = real(tr, criteria)
+        g.checks = {k: (it[0] in walks_at) for k in g.checks}
+        return g
+
+    it = [0]  # the iteration being checked
+    orig_check = SEL.check_checkpoint
+
+    def check(path, env, seeds, max_steps, criteria):
+        it[0] = int(path.stem.split("_")[1])
+        return orig_check(path, env, seeds, max_steps, criteria)
+
+    monkeypatch.setattr(SEL.G, "analyse", analyse)
+    monkeypatch.setattr(SEL, "check_checkpoint", check)
+    sel = SEL.select_policy(gait_run, episodes=2, max_steps=60, progress=False)
+    assert [c["iteration"] for c in sel["checks"]] == [1, 2, 3]
+    assert [c["passed"] for c in sel["checks"]] == [0, 2, 0]
+    assert sel["selected_iteration"] == 2 and sel["validation_seeds"] == [20000, 20001]
+    assert sel["first_passing"]["iteration"] == 2 and sel["first_passing"]["env_steps"] == 2 * 128
+    assert sel["first_passing"]["time_s"] > 0  # from progress.csv
+    chosen = load_tree(gait_run / "checkpoints" / "ckpt_00000002.pt", CHECKPOINT_FORMAT)
+    policy = load_policy(gait_run)
+    np.testing.assert_array_equal(policy.params.numpy(), chosen["learner"]["params"])
+    assert policy.meta["iteration"] == 2
+    rows = (gait_run / SEL.CHECKS_FILE).read_text().splitlines()
+    assert rows[0].startswith("iteration,env_steps,time_s,passed") and len(rows) == 4
+    assert json.loads((gait_run / SEL.SELECTION_FILE).read_text())["selected_iteration"] == 2
+    res = E.evaluate_run(gait_run, episodes=1, max_steps=60, progress=False, write=False)
+    assert res["policy_iteration"] == 2
+
+
+def test_select_without_a_walking_checkpoint_keeps_the_last(gait_run):
+    from exocrutch.study import selection as SEL
+
+    sel = SEL.select_policy(gait_run, episodes=1, max_steps=60, progress=False)  # 3 iterations: no gait
+    assert [c["passed"] for c in sel["checks"]] == [0, 0, 0] and sel["first_passing"] is None
+    assert sel["selected_iteration"] == 3
+    assert "none passes" in SEL.describe(gait_run, sel)
