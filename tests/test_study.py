@@ -277,7 +277,7 @@ def test_evaluate_table_plot_report(local_sweep, tmp_path):
         T.make_table(root, progress=False, weights=[5e4])
 
     figs = P.make_plots(root, tmp_path)
-    assert [f.name for f in figs] == ["fig4_returns.png", "crutch_training.png"]
+    assert [f.name for f in figs] == ["fig4_returns.png", "crutch_training.png", "weight_tradeoff.png"]
     import imageio.v3 as iio
     for f in figs:
         assert iio.imread(f).ndim == 3
@@ -285,8 +285,9 @@ def test_evaluate_table_plot_report(local_sweep, tmp_path):
     from exocrutch.study import make_report
     out = make_report(root, tmp_path / "r.html", render=False, progress=False, **EVAL)
     page = out.read_text()
-    # Fig. 4, the crutch figure, the footfall diagram and the gait-cycle angles (no strip: render=False)
-    assert page.count("data:image/png;base64,") == 4 and "Table V" in page and "total_iterations" in page
+    # Fig. 4, the crutch figure, the trade-off, the footfall diagram and the gait-cycle angles (no strip)
+    assert page.count("data:image/png;base64,") == 5 and "Table V" in page and "total_iterations" in page
+    assert "What the crutch weight costs" in page
     assert "0 of 4 analysed policies walk with a crutch gait" in page and "Footfall" in page
     assert "src=\"http" not in page and "No crutch loss" in page
 

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Ablation of the `gait` preset (issue 10): the baseline (w = 0), seed 0, 500 iterations, trained once without
-# each addition the preset keeps; each is evaluated on the same 5 episodes as results/gait (reset seeds
-# 10000-10004). Usage: bash results/gait/ablation.sh NAME...  (no NAME: all, two at a time, one per core)
+# each addition the preset keeps; each run's policy is chosen by `exocrutch select` (3 validation episodes) and
+# evaluated on the same 5 episodes as results/gait (reset seeds 10000-10004). Usage: bash results/gait/ablation.sh NAME...  (no NAME: all, two at a time, one per core)
 #   then: bash results/gait/ablation.sh --collect
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -28,10 +28,12 @@ if [ "${1:-}" = --collect ]; then
   mkdir -p "$OUT"
   for r in "$S"/*/; do
     n=$(basename "$r"); [ -f "$r/policy.pt" ] || continue
-    [ -f "$r/evaluation.json" ] || $x evaluate "$r" > /dev/null
+    [ -f "$r/selection.json" ] || $x select "$r"
+    $x evaluate "$r"
     mkdir -p "$OUT/$n"
     $x export "$r" --onnx "$OUT/$n/policy.onnx"
-    cp "$r"/config.yaml "$r"/progress.csv "$r"/evaluation.json "$r"/policy.pt "$OUT/$n/"
+    cp "$r"/config.yaml "$r"/progress.csv "$r"/evaluation.json "$r"/policy.pt "$r"/selection.json \
+      "$r"/gait_checks.csv "$OUT/$n/"
   done
   exit 0
 fi

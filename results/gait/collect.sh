@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
-# The `gait` preset's first runs (baseline and the paper's agent 1, w = 4e4, seed 0): finish each run at its last
-# checkpoint, evaluate it (Table V metrics and the gait analysis, 5 episodes), make Table V, Fig. 4, the gait
-# pictures (annotated strip, video, footfall diagram, gait-cycle angles) and the HTML report, export each policy
-# to ONNX and copy the small artifacts here. Usage: bash results/gait/collect.sh [RUNS_DIR]
+# The `gait` preset's runs (baseline and the paper's agent 1, w = 4e4, seeds 0-2): finish each run at its last
+# checkpoint, choose its policy by the gait verdict on 3 validation episodes (exocrutch select, reset seeds
+# 20000-20002), evaluate it on 5 other episodes (Table V metrics and the gait analysis, seeds 10000-10004), make
+# Table V, Fig. 4, the gait pictures (annotated strip, video, footfall diagram, gait-cycle angles) and the HTML
+# report, export each policy to ONNX and copy the small artifacts here. Usage: bash results/gait/collect.sh [RUNS_DIR]
 # The runs were trained with (results/gait/COMMANDS.md):
-#   exocrutch train --preset gait --w-crutch W --seed 0 --run-dir runs/gait/wW-s0 --set progress_bar=false
+#   exocrutch train --preset gait --w-crutch W --seed S --run-dir runs/gait/wW-sS --set progress_bar=false
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 S=${1:-runs/gait}
@@ -27,6 +28,7 @@ for d in sorted(Path(sys.argv[1]).glob("w*-s*")):
 (Path(sys.argv[1]) / "sweep.json").write_text(json.dumps({"runs": runs}, indent=2))
 PY
 for r in "$S"/w*-s*; do mkdir -p "$S/runs"; ln -sfn "../$(basename "$r")" "$S/runs/$(basename "$r")"; done
+for r in "$S"/w*-s*; do [ -f "$r/selection.json" ] || $x select "$r"; done
 $x evaluate "$S"/w*-s*
 $x table "$S" --no-evaluate
 $x plot "$S"
@@ -37,7 +39,8 @@ cp "$S"/table.md "$S"/table.csv "$S"/gait.csv "$S"/*.png "$S"/episode.mp4 "$S"/r
 for r in "$S"/w*-s*; do
   n=$(basename "$r"); mkdir -p "$OUT/runs/$n/checkpoints"
   $x export "$r" --onnx "$OUT/runs/$n/policy.onnx"
-  cp "$r"/config.yaml "$r"/meta.json "$r"/progress.csv "$r"/evaluation.json "$r"/policy.pt "$OUT/runs/$n/"
+  cp "$r"/config.yaml "$r"/meta.json "$r"/progress.csv "$r"/evaluation.json "$r"/policy.pt "$r"/selection.json \
+    "$r"/gait_checks.csv "$OUT/runs/$n/"
   cp "$(ls "$r"/checkpoints/ckpt_*.pt | tail -1)" "$OUT/runs/$n/checkpoints/"  # resume point for more training
 done
 cp "$S"/sweep.json "$OUT"/sweep.json

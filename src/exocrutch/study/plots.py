@@ -194,9 +194,62 @@ def save_figure(plt, fig, out) -> Path:
     return out
 
 
+#: (evaluation metric, axis label) of the weight trade-off figure, then the verdict rate
+TRADEOFF_METRICS = (("crutch_cost", "crutch cost (Table V, w = 4e4)"), ("velocity_mape", "velocity MAPE (%)"),
+                    ("orientation_mape", "orientation MAPE (%)"))
+
+
+def evaluations_by_weight(sweep_dir, weights: list[float] | None = None) -> dict[float, list[dict]]:
+    """weight -> the evaluation.json of each of its evaluated runs (runs without one are left out)."""
+    from .evaluate import read_evaluation
+
+    g: dict[float, list] = {}
+    for r in sweep_runs(sweep_dir, weights):
+        ev = read_evaluation(r["dir"])
+        if ev is not None:
+            g.setdefault(float(r["weight"]), []).append(ev)
+    return dict(sorted(g.items()))
+
+
+def plot_tradeoff(sweep_dir: str | Path, out: str | Path, weights: list[float] | None = None) -> Path:
+    """The paper's observation that a large crutch weight costs walking quality: each Table V metric and the
+    share of seeds whose policy passes the gait verdict, against the training weight (one dot per seed, the
+    line through the means)."""
+    groups = evaluations_by_weight(sweep_dir, weights)
+    if not groups:
+        raise SweepError(f"{sweep_dir}: no run has an evaluation.json yet (run exocrutch evaluate)")
+    plt = pyplot()
+    fig, axes = plt.subplots(1, len(TRADEOFF_METRICS) + 1, figsize=(4.2 * (len(TRADEOFF_METRICS) + 1), 3.6))
+    ws = np.array(list(groups))
+    for ax, (key, name) in zip(axes, TRADEOFF_METRICS):
+        per_seed = [[e["metrics"][key] for e in evs] for evs in groups.values()]
+        for w, vals in zip(ws, per_seed):
+            ax.plot(np.full(len(vals), w), vals, "o", color="C0", alpha=0.5, ms=4)
+        ax.plot(ws, [np.mean(v) for v in per_seed], "-", color="C0", lw=1.5, label="mean over seeds")
+        ax.set_ylabel(name)
+        ax.legend(fontsize=8)
+    rate = [100.0 * np.mean([bool(e["gait"]["crutch_gait"]) for e in evs]) for evs in groups.values()]
+    n = [len(evs) for evs in groups.values()]
+    axes[-1].bar(ws, rate, width=0.6 * (np.min(np.diff(ws)) if len(ws) > 1 else 1.0), color="C2")
+    for w, r, k in zip(ws, rate, n):
+        axes[-1].annotate(f"n={k}", (w, r), ha="center", va="bottom", fontsize=8)
+    axes[-1].set_ylim(0, 110)
+    axes[-1].set_ylabel("seeds with a crutch gait (%)")
+    for ax in axes:
+        ax.set_xlabel("training weight w_crutch_reaction_force")
+        ax.grid(alpha=0.3)
+    fig.suptitle("What the crutch weight costs (one dot per seed)")
+    fig.tight_layout()
+    return save_figure(plt, fig, out)
+
+
 def make_plots(sweep_dir: str | Path, out_dir: str | Path | None = None, window: int = PAPER_WINDOW,
                weights: list[float] | None = None) -> list[Path]:
-    """Write ``fig4_returns.png`` and ``crutch_training.png`` (default in the sweep folder)."""
+    """Write ``fig4_returns.png`` and ``crutch_training.png`` (default in the sweep folder), and
+    ``weight_tradeoff.png`` once runs of two or more weights are evaluated."""
     out = Path(out_dir) if out_dir is not None else Path(sweep_dir)
-    return [plot_returns(sweep_dir, out / "fig4_returns.png", window, weights),
-            plot_crutch(sweep_dir, out / "crutch_training.png", window, weights)]
+    paths = [plot_returns(sweep_dir, out / "fig4_returns.png", window, weights),
+             plot_crutch(sweep_dir, out / "crutch_training.png", window, weights)]
+    if len(evaluations_by_weight(sweep_dir, weights)) >= 2:
+        paths.append(plot_tradeoff(sweep_dir, out / "weight_tradeoff.png", weights))
+    return paths

@@ -182,6 +182,10 @@ def make_report(sweep_dir: str | Path, out: str | Path | None = None, evaluate_m
              rows_to_html(rows), *gait_section(sweep_dir, gait_run, pictures),
              "<h2>Fig. 4: cumulative reward during training</h2>", img_tag(figs[0], "Fig. 4"),
              "<h2>Crutch load during training</h2>", img_tag(figs[1], "crutch load during training")]
+    if len(figs) > 2:
+        parts += ["<h2>What the crutch weight costs</h2>", "<p class='note'>Each Table V metric and the share of "
+                  "seeds that walk with a crutch gait, against the training weight (one dot per seed).</p>",
+                  img_tag(figs[2], "weight trade-off")]
     parts.append("<h2>Runs</h2><table><tr><th>Run</th><th>Weight</th><th>Seed</th><th>Status</th><th>Error</th></tr>")
     for r in man.get("runs", []):
         parts.append(f"<tr><td>{html.escape(r['name'])}</td><td>{r['weight']:g}</td><td>{r['seed']}</td>"
