@@ -68,7 +68,7 @@ def _q(**kw):
                 crutch_displacement_r=np.array([0.004]), crutch_displacement_l=np.array([0.0]),
                 hip_flexion_r=np.array([0.3]), hip_flexion_l=np.array([0.3]),
                 imitation_error=np.array([0.0]), end_effector_error=np.array([0.0]), support_match=np.array([0.0]),
-                foot_slip_speed=np.array([0.0]))
+                foot_slip_speed=np.array([0.0]), swing_clearance_shortfall=np.array([0.0]))
     base.update({k: np.array([v], float) for k, v in kw.items()})
     return base
 

@@ -14,7 +14,7 @@ class EnvConfigError(ValueError):
 PAPER_TERMS = ("walk", "walk_straight", "dont_fall", "action", "orientation", "flat_contact",
                "crutch_reaction_force", "hip_angle", "ensure_crutch_contact")
 #: Terms beyond the paper, for the reference gait (``reference="four_point"``); weight 0 unless a preset sets it
-GAIT_TERMS = ("imitation", "end_effector", "support", "foot_slip")
+GAIT_TERMS = ("imitation", "end_effector", "support", "foot_slip", "swing_clearance")
 TERMS = PAPER_TERMS + GAIT_TERMS
 
 #: The paper's weights (§II-E): eq. 6 w_walk = 1, eq. 7 1, eq. 8 the alive bonus 5, the action cost 0.1, eq. 9
@@ -22,7 +22,7 @@ TERMS = PAPER_TERMS + GAIT_TERMS
 PAPER_SCALES = {"walk": 1.0, "walk_straight": 1.0, "dont_fall": 5.0, "action": 0.1, "orientation": 8.0,
                 "flat_contact": 10.0, "crutch_reaction_force": 4.0e4, "hip_angle": 2.0,
                 "ensure_crutch_contact": 2.0, "imitation": 0.0, "end_effector": 0.0, "support": 0.0,
-                "foot_slip": 0.0}
+                "foot_slip": 0.0, "swing_clearance": 0.0}
 
 
 def _check_nonnegative(name: str, v) -> None:
@@ -93,6 +93,9 @@ class EnvConfig:
     #: in its stance a support counts as planted only above this share (39 N): the gait analysis's touchdown
     #: threshold (GaitCriteria.touchdown_bw), so a crutch that merely touches, or taps twice, does not pass
     support_stance_bw: float = 0.05
+    #: m; the sole height r_swing_clearance asks of a swinging foot at mid-swing (twice the gait analysis's
+    #: 2 cm floor), shaped over the swing as the reference's lift (``reference.swing_lift``)
+    swing_clearance: float = 0.04
     #: the weight of each reward term (eq. 18: reward = Σ scales[k]·r_k); the paper's values by default. Any
     #: ``w_<term>=`` keyword of ``from_preset`` / ``gym.make`` sets ``scales[<term>]``.
     scales: dict = field(default_factory=lambda: dict(PAPER_SCALES))
@@ -102,7 +105,7 @@ class EnvConfig:
                    "pd_arm_stiffness", "pd_arm_damping", "pd_action_scale", "reset_noise_scale", "c_walk",
                    "crutch_contact_threshold", "step_length", "foot_lift", "crutch_lift", "pelvis_drop",
                    "imitation_sigma", "end_effector_sigma", "support_load_bw",
-                   "support_stance_bw")
+                   "support_stance_bw", "swing_clearance")
 
     def __post_init__(self):
         for name in self.NONNEGATIVE:
@@ -186,5 +189,6 @@ PRESETS: dict[str, dict] = {
     "gait": {"c_walk": 100.0, "action_mode": "pd", "healthy_pitch_range": (-0.3, 1.2), "reference": "four_point",
              "pd_action_scale": 0.3, "pd_leg_action_scale": 0.1, "pd_leg_stiffness": 1000.0, "pd_leg_damping": 50.0, "pd_arm_stiffness": 300.0,
              "pd_arm_damping": 10.0, "crutch_tip_lateral": 0.15,
-             "scales": {"walk": 5.0, "imitation": 5.0, "end_effector": 5.0, "support": 3.0, "foot_slip": 30.0}},
+             "scales": {"walk": 5.0, "imitation": 5.0, "end_effector": 5.0, "support": 3.0, "foot_slip": 30.0,
+                        "swing_clearance": 100.0}},
 }

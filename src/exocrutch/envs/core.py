@@ -18,7 +18,7 @@ from mujoco import rollout as mj_rollout
 from exocrutch import model as M
 from exocrutch.envs import rewards as R
 from exocrutch.envs.config import EnvConfig
-from exocrutch.envs.reference import build_reference, in_stance, support_places
+from exocrutch.envs.reference import build_reference, in_stance, support_places, swing_lift
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
@@ -158,6 +158,8 @@ class Sim:
         self.support_places = np.zeros((self.n, 4, 2))  # feet and crutch tips: forward of the pelvis, height
         self.foot_sphere_xy = np.zeros((self.n, 8, 2))  # the foot spheres on the floor plane, now and a step ago
         self.foot_sphere_xy_before = np.zeros((self.n, 8, 2))
+        self.sole_height = np.zeros((self.n, 2))  # right, left: the lowest point of each foot's contact spheres
+        self._sphere_radius = m.geom_size[self.idx.spring_geoms[:8], 0]
         if self.ref is not None:  # reference columns of the actuated joints, in actuator order
             self._ref_cols = np.array([list(M.JOINTS).index(m.actuator(int(a)).name) for a in self.actuated])
         self.has_clock = self.ref is not None and cfg.gait_clock
@@ -255,7 +257,9 @@ class Sim:
             self._derived[i, 10 * len(SEGMENTS):] = d.cvel[self._seg].ravel()
             if self.ref is not None:
                 self.support_places[i] = support_places(m, d)
-                self.foot_sphere_xy[i] = d.geom_xpos[self.idx.spring_geoms[:8], :2]
+                spheres = d.geom_xpos[self.idx.spring_geoms[:8]]
+                self.foot_sphere_xy[i] = spheres[:, :2]
+                self.sole_height[i] = (spheres[:, 2] - self._sphere_radius).reshape(2, 4).min(axis=1)
 
     # ------------------------------------------------------------------ observation / quantities
     def observation(self) -> np.ndarray:
@@ -279,7 +283,7 @@ class Sim:
         if self.ref is None:
             zero = np.zeros(self.n)
             return {"phase": zero, "imitation_error": zero, "end_effector_error": zero, "support_match": zero,
-                    "foot_slip_speed": zero}
+                    "foot_slip_speed": zero, "swing_clearance_shortfall": zero}
         q_ref = self.ref.joints_at(self.phase)
         error = np.mean((qp[:, self.idx.joint_qpos] - q_ref) ** 2, axis=1)
         places = np.sum((self.support_places - self.ref.points_at(self.phase)) ** 2, axis=2).mean(axis=1)
@@ -291,8 +295,12 @@ class Sim:
         # floor speed of the foot spheres that are pressed down (legged_gym's feet slip)
         pressed = forces[:, :8] > threshold
         speed = np.linalg.norm(self.foot_sphere_xy - self.foot_sphere_xy_before, axis=2) / self.dt
+        wanted = self.cfg.swing_clearance * swing_lift(self.phase)[:, :2]  # the feet: SUPPORTS' first two
+        # a foot on the floor sinks a few mm into its springs: heights below 0 count as 0 (no shortfall in stance)
+        shortfall = np.maximum(wanted - np.maximum(self.sole_height, 0.0), 0.0).sum(axis=1)
         return {"phase": self.phase.copy(), "imitation_error": error, "end_effector_error": places,
-                "support_match": match, "foot_slip_speed": np.sum(pressed * speed, axis=1)}
+                "support_match": match, "foot_slip_speed": np.sum(pressed * speed, axis=1),
+                "swing_clearance_shortfall": shortfall}
 
     def quantities(self) -> dict:
         """The raw quantities the reward and ``info`` are made of, each an ``(N,)`` array."""

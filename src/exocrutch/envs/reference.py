@@ -76,9 +76,18 @@ def in_stance(phase) -> np.ndarray:
     return ((p - start) % 1.0) >= SWING_SHARE
 
 
+def swing_lift(phase) -> np.ndarray:
+    """(N, 4): each support's lift in the reference at ``phase`` as a share of its peak lift (``SUPPORTS``
+    order): sin²(π τ) at τ ∈ [0, 1) through its swing, 0 in stance."""
+    p = np.asarray(phase, np.float64)[:, None] % 1.0
+    start = np.array([SWING_START[s] for s in SUPPORTS])[None, :]
+    tau = ((p - start) % 1.0) / SWING_SHARE
+    return np.where(tau < 1.0, np.sin(np.pi * np.minimum(tau, 1.0)) ** 2, 0.0)
+
+
 def _swing_path(u: float, stride: float, lift: float) -> tuple[float, float]:
     """Forward offset from the stance mean and height of a support at ``u`` = phase since its swing began."""
-    if u < SWING_SHARE:  # swing: minimum-jerk forward, sin² lift
+    if u < SWING_SHARE:  # swing: minimum-jerk forward, sin² lift (swing_lift)
         tau = u / SWING_SHARE
         s = tau ** 3 * (10 - 15 * tau + 6 * tau ** 2)
         world = stride * s

@@ -90,6 +90,13 @@ def r_foot_slip(foot_slip_speed):
     return -foot_slip_speed
 
 
+def r_swing_clearance(swing_clearance_shortfall):
+    """Beyond the paper (legged_gym's and humanoid-gym's swing-height terms): ``−Σ_f max(0, h*·λ_f − h_f)``
+    [m] over the feet, h_f the sole's height (its lowest contact sphere), λ_f the reference's lift of that
+    foot as a share of its peak (0 in stance, 1 at mid-swing) and h* = ``swing_clearance``."""
+    return -swing_clearance_shortfall
+
+
 def r_support(support_match):
     """Beyond the paper (a periodic contact reward, Siekmann et al.): the share of the four supports (feet,
     crutch tips) that are planted (above ``support_stance_bw``) when the reference gait has them on the ground
@@ -117,6 +124,7 @@ def unweighted_terms(q: dict, action, cfg) -> dict:
         "end_effector": r_end_effector(q["end_effector_error"], cfg.end_effector_sigma),
         "support": r_support(q["support_match"]),
         "foot_slip": r_foot_slip(q["foot_slip_speed"]),
+        "swing_clearance": r_swing_clearance(q["swing_clearance_shortfall"]),
     }
 
 
