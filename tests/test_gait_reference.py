@@ -186,3 +186,25 @@ def test_foot_slip_speed_counts_only_pressed_spheres():
     q = sim.quantities()
     assert q["foot_slip_speed"][0] == pytest.approx(0.2)
     assert R.reward_terms(q, np.zeros((1, 10)), env.config)["foot_slip"][0] == pytest.approx(-env.config.scales["foot_slip"] * 0.2)
+
+
+def test_swing_clearance_asks_the_swinging_foot_for_its_height_only():
+    from exocrutch.envs.reference import swing_lift
+
+    env = ExoCrutchEnv(preset="gait", reference_state_init=False)
+    env.reset(seed=0)
+    sim = env.sim
+    lift = swing_lift(np.array([0.0, 0.375, 0.45, 0.875]))
+    np.testing.assert_allclose(lift[:, :2], [[0, 0], [0, 1], [0, np.sin(np.pi * 0.8) ** 2], [1, 0]], atol=1e-12)
+    sim.phase[:] = 0.375  # the left foot at mid-swing, the right in stance
+    sim.sole_height[:] = [[-0.002, 0.015]]  # the stance foot pressed into its springs; the swinging one 1.5 cm up
+    q = sim.quantities()
+    assert q["swing_clearance_shortfall"][0] == pytest.approx(0.04 - 0.015)
+    terms = R.reward_terms(q, np.zeros((1, 10)), env.config)
+    assert env.config.scales["swing_clearance"] > 0
+    assert terms["swing_clearance"][0] == pytest.approx(-env.config.scales["swing_clearance"] * 0.025)
+    sim.sole_height[:] = [[-0.002, 0.06]]  # high enough: no penalty
+    assert sim.quantities()["swing_clearance_shortfall"][0] == 0.0
+    sim.phase[:] = 0.1  # both feet in stance (a crutch swings): nothing asked of the feet
+    sim.sole_height[:] = [[-0.003, -0.003]]
+    assert sim.quantities()["swing_clearance_shortfall"][0] == 0.0
