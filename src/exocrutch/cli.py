@@ -280,7 +280,8 @@ def evaluate(
 @app.command()
 def select(
     runs: list[Path] = typer.Argument(..., help="run folder(s) with checkpoints/ and config.yaml"),
-    episodes: int = typer.Option(3, help="validation episodes per checkpoint (reset seeds 20000, 20001, ...)"),
+    episodes: Optional[int] = typer.Option(None, help="validation episodes per checkpoint (reset seeds 20000, "
+                                           "20001, ...) [default: study.selection.VALIDATION_EPISODES, 5]"),
     seeds: Optional[str] = typer.Option(None, help="explicit validation reset seeds instead, comma-separated"),
     steps: int = typer.Option(EPISODE_STEPS, help="steps per episode"),
     gait: list[str] = typer.Option([], "--gait", help="gait criterion NAME=VALUE; repeatable"),
@@ -288,8 +289,9 @@ def select(
     """Gait verdict of every kept checkpoint on validation episodes; the best one becomes policy.pt (then
     run evaluate). Writes gait_checks.csv and selection.json (with the time to gait)."""
     from exocrutch.study import GaitCriteria
-    from exocrutch.study.selection import describe, select_policy
+    from exocrutch.study.selection import VALIDATION_EPISODES, describe, select_policy
 
+    episodes = VALIDATION_EPISODES if episodes is None else episodes
     _at_least(episodes=(episodes, 1), steps=(steps, 1))
     seed_list = _numbers(seeds, int, "seeds")
     try:

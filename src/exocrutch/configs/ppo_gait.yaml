@@ -5,7 +5,7 @@ env_kwargs: {preset: gait, num_threads: 1}
 num_envs: 16                # 16 copies x 128 steps = 2048 steps per iteration, as the paper preset
 vec_env_fn: exocrutch.envs.vector:from_ppo_config
 seed: 0
-total_iterations: 800        # 1.6 M steps; `exocrutch select` then picks the checkpoint that walks
+total_iterations: 500        # 1.02 M steps; `exocrutch select` then picks the checkpoint that walks
 num_steps: 128
 clip_coef: 0.2
 update_epochs: 10

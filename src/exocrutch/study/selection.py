@@ -19,18 +19,31 @@ import json
 from pathlib import Path
 from typing import Any, Iterable
 
+import numpy as np
+
 from exocrutch import EPISODE_STEPS
 from exocrutch.study import gaitanalysis as G
 from exocrutch.study.evaluate import EvaluationError, make_eval_env, rollout
 
 VALIDATION_SEED_BASE = 20_000  # validation episode i is reset with seed VALIDATION_SEED_BASE + i
-VALIDATION_EPISODES = 3
+VALIDATION_EPISODES = 5
 CHECKS_FILE = "gait_checks.csv"
 SELECTION_FILE = "selection.json"
 #: the rule, as written into selection.json
-RULE = ("the checkpoint passing the gait verdict on the most validation episodes; the latest among ties")
-CHECK_COLUMNS = ("iteration", "env_steps", "time_s", "passed", "episodes", "step_length", "swing_clearance_cm",
-                 "foot_slip_cm_per_step", "failed")
+RULE = "the checkpoint passing the gait verdict on the most validation episodes; the latest among ties"
+CHECK_COLUMNS = ("iteration", "env_steps", "time_s", "passed", "episodes", "margin", "step_length",
+                 "swing_clearance_cm", "foot_slip_cm_per_step", "cadence", "failed")
+
+
+def margin(metrics: dict, c: G.GaitCriteria) -> float:
+    """How far one episode is inside the verdict's numeric thresholds, as the smallest relative slack of step
+    length, cadence, swing clearance and foot slip (0: on a threshold, < 0: outside); reported in
+    gait_checks.csv, not used by :data:`RULE` (as a tie-break it chose worse policies on seed 1, docs/paper.md)."""
+    slack = ((metrics["step_length"] - c.min_step_length) / c.min_step_length,
+             (c.max_cadence - metrics["cadence"]) / c.max_cadence,
+             (metrics["swing_clearance_cm"] - c.min_swing_clearance_cm) / c.min_swing_clearance_cm,
+             (c.max_foot_slip_cm_per_step - metrics["foot_slip_cm_per_step"]) / c.max_foot_slip_cm_per_step)
+    return float(np.nanmin(slack)) if np.isfinite(slack).any() else float("-inf")
 
 
 def training_times(run_dir: Path) -> dict[int, float]:
@@ -57,7 +70,9 @@ def check_checkpoint(path: Path, env, seeds: list[int], max_steps: int, criteria
     return {"iteration": policy.meta["iteration"], "env_steps": policy.meta["env_steps"],
             "passed": sum(r.crutch_gait for r in results), "episodes": len(results),
             "step_length": mean("step_length"), "swing_clearance_cm": mean("swing_clearance_cm"),
-            "foot_slip_cm_per_step": mean("foot_slip_cm_per_step"), "failed": ";".join(failed), "policy": policy}
+            "foot_slip_cm_per_step": mean("foot_slip_cm_per_step"), "cadence": mean("cadence"),
+            "margin": min(margin(r.metrics, criteria) for r in results), "failed": ";".join(failed),
+            "policy": policy}
 
 
 def select_policy(run_dir: str | Path, episodes: int = VALIDATION_EPISODES, seeds: Iterable[int] | None = None,
