@@ -199,10 +199,10 @@ def test_swing_clearance_asks_the_swinging_foot_for_its_height_only():
     sim.phase[:] = 0.375  # the left foot at mid-swing, the right in stance
     sim.sole_height[:] = [[-0.002, 0.015]]  # the stance foot pressed into its springs; the swinging one 1.5 cm up
     q = sim.quantities()
-    assert q["swing_clearance_shortfall"][0] == pytest.approx(0.06 - 0.015)
+    assert q["swing_clearance_shortfall"][0] == pytest.approx(0.04 - 0.015)
     terms = R.reward_terms(q, np.zeros((1, 10)), env.config)
     assert env.config.scales["swing_clearance"] > 0
-    assert terms["swing_clearance"][0] == pytest.approx(-env.config.scales["swing_clearance"] * 0.045)
+    assert terms["swing_clearance"][0] == pytest.approx(-env.config.scales["swing_clearance"] * 0.025)
     sim.sole_height[:] = [[-0.002, 0.07]]  # high enough: no penalty
     assert sim.quantities()["swing_clearance_shortfall"][0] == 0.0
     sim.phase[:] = 0.1  # both feet in stance (a crutch swings): nothing asked of the feet

@@ -93,10 +93,9 @@ class EnvConfig:
     #: in its stance a support counts as planted only above this share (39 N): the gait analysis's touchdown
     #: threshold (GaitCriteria.touchdown_bw), so a crutch that merely touches, or taps twice, does not pass
     support_stance_bw: float = 0.05
-    #: m; the sole height r_swing_clearance asks of a swinging foot at mid-swing (three times the gait
-    #: analysis's 2 cm floor; the reference's sole clears 7 cm), shaped over the swing as the reference's lift
-    #: (``reference.swing_lift``)
-    swing_clearance: float = 0.06
+    #: m; the sole height r_swing_clearance asks of a swinging foot at mid-swing (twice the gait analysis's
+    #: 2 cm floor), shaped over the swing as the reference's lift (``reference.swing_lift``)
+    swing_clearance: float = 0.04
     #: the weight of each reward term (eq. 18: reward = Σ scales[k]·r_k); the paper's values by default. Any
     #: ``w_<term>=`` keyword of ``from_preset`` / ``gym.make`` sets ``scales[<term>]``.
     scales: dict = field(default_factory=lambda: dict(PAPER_SCALES))
