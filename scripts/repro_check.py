@@ -12,8 +12,9 @@ version of the package: to make a reference at an older commit, put that commit'
     git worktree remove /tmp/old
     PYTHONPATH=src python scripts/repro_check.py check ref.json
 
-``scripts/repro_reference.json`` was made so at f1dfea8 (main before the PPO redesign, with its physics); the
-first reference, at 654a49c, was matched 8 of 8 before the redesign was rebased onto the physics change.
+``scripts/repro_reference.json`` was made so at 1752c7f (main before the names clean-up of issue 13; the
+reference of f1dfea8 no longer matched main's env: gait terms, foot slip, swing clearance); earlier ones, at 654a49c
+and f1dfea8, were matched 8 of 8 by the PPO redesign.
 
 The ExoCrutch cases depend on the physics (``model.py``, ``envs/``), so a reference is only valid for code with the
 same physics; regenerate it at the commit before the trainer change (its commit is stored in the file).  The
