@@ -406,8 +406,8 @@ def _pose_qpos(model: mujoco.MjModel, pose: PoseConfig, shoulder: float, elbow: 
     return q
 
 
-#: The moving segment that each kept joint turns, by our short name (the body that survives fusing).
-SEGMENTS = {"hip": "thigh", "knee": "shank", "ankle": "foot", "shoulder": "upper_arm", "elbow": "forearm"}
+#: Joint kind -> the moving segment (child body) it turns, the body that survives fusing (+ "_r"/"_l").
+JOINT_CHILD_SEGMENT = {"hip": "thigh", "knee": "shank", "ankle": "foot", "shoulder": "upper_arm", "elbow": "forearm"}
 
 
 def _rename_joints(spec: mujoco.MjSpec) -> None:
@@ -416,7 +416,7 @@ def _rename_joints(spec: mujoco.MjSpec) -> None:
         joint = spec.joint(name)
         joint.name = short
         kind, side = short.split("_")
-        joint.parent.name = f"{SEGMENTS[kind]}_{side}"
+        joint.parent.name = f"{JOINT_CHILD_SEGMENT[kind]}_{side}"
 
 
 def _add_actuators(spec: mujoco.MjSpec, cfg: ModelConfig) -> None:

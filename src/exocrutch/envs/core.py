@@ -85,15 +85,15 @@ def load_model(cfg: EnvConfig) -> mujoco.MjModel:
     return model
 
 
-#: the segments whose CoM-based inertia and velocity are observed (the contact spheres are left out)
-SEGMENTS = ("Pelvis", "thigh_r", "shank_r", "foot_r", "thigh_l", "shank_l", "foot_l", "upper_arm_r", "forearm_r",
-            "upper_arm_l", "forearm_l")
+#: the bodies (segments) whose CoM-based inertia and velocity are observed (the contact spheres are left out)
+OBSERVED_BODIES = ("Pelvis", "thigh_r", "shank_r", "foot_r", "thigh_l", "shank_l", "foot_l", "upper_arm_r",
+                   "forearm_r", "upper_arm_l", "forearm_l")
 
 
 def observation_layout(n_act: int, gait_clock: bool = False) -> list[tuple[str, int, str]]:
     """(name, size, units) of each observation slice, in order (§II-C, plus root height and linear velocity,
     and the gait clock with a reference gait)."""
-    n_seg = len(SEGMENTS)
+    n_bodies = len(OBSERVED_BODIES)
     clock = [("gait_clock", 2, "sin, cos of 2π·phase of the reference gait")] if gait_clock else []
     return [
         ("root_quaternion", 4, "unit quaternion (w, x, y, z), world frame"),
@@ -104,8 +104,8 @@ def observation_layout(n_act: int, gait_clock: bool = False) -> list[tuple[str, 
         ("root_angular_velocity", 3, "rad/s, pelvis frame"),
         ("joint_velocities", 10, "rad/s"),
         ("spring_velocities", 10, "m/s"),
-        ("com_inertia", 10 * n_seg, "MuJoCo cinert of " + ", ".join(SEGMENTS) + " (kg·m², kg·m, kg)"),
-        ("com_velocity", 6 * n_seg, "MuJoCo cvel of the same bodies (rad/s, m/s)"),
+        ("com_inertia", 10 * n_bodies, "MuJoCo cinert of " + ", ".join(OBSERVED_BODIES) + " (kg·m², kg·m, kg)"),
+        ("com_velocity", 6 * n_bodies, "MuJoCo cvel of the same bodies (rad/s, m/s)"),
         ("actuator_forces", n_act, "N·m, the motor torques applied in the last step"),
     ] + clock
 
@@ -152,7 +152,7 @@ class Sim:
         self.torque = np.zeros((self.n, self.n_act))
         self.com = np.zeros((self.n, 3))
         self.com_before = np.zeros((self.n, 3))
-        self._seg = np.array([m.body(b).id for b in SEGMENTS])
+        self._observed_ids = np.array([m.body(b).id for b in OBSERVED_BODIES])
         self.ref = reference_gait(cfg)
         self.phase = np.zeros(self.n)  # of the reference gait, in cycles
         self.support_places = np.zeros((self.n, 4, 2))  # feet and crutch tips: forward of the pelvis, height
@@ -172,7 +172,7 @@ class Sim:
         mujoco.mj_resetDataKeyframe(m, d, key)
         self._key_state = np.zeros(self.nstate)
         mujoco.mj_getState(m, d, self._key_state, STATE_SPEC)
-        self._derived = np.zeros((self.n, 16 * len(SEGMENTS)))
+        self._derived = np.zeros((self.n, 16 * len(OBSERVED_BODIES)))
 
     # ------------------------------------------------------------------ state views
     def qpos(self):
@@ -253,8 +253,8 @@ class Sim:
             mujoco.mj_comPos(m, d)
             mujoco.mj_comVel(m, d)
             self.com[i] = d.subtree_com[0]
-            self._derived[i, :10 * len(SEGMENTS)] = d.cinert[self._seg].ravel()
-            self._derived[i, 10 * len(SEGMENTS):] = d.cvel[self._seg].ravel()
+            self._derived[i, :10 * len(OBSERVED_BODIES)] = d.cinert[self._observed_ids].ravel()
+            self._derived[i, 10 * len(OBSERVED_BODIES):] = d.cvel[self._observed_ids].ravel()
             if self.ref is not None:
                 self.support_places[i] = support_places(m, d)
                 spheres = d.geom_xpos[self.idx.spring_geoms[:8]]
