@@ -67,7 +67,7 @@ def model(
     """Build the human–exoskeleton–crutch model; print its summary and quiet-standing loads."""
     import numpy as np
 
-    from exocrutch import model as M
+    from exocrutch.model import SPRINGS, ModelConfig, ModelError, build_spec, stand, summary, total_mass
     from exocrutch.render import RenderError
 
     _at_least(stand_seconds=(stand_seconds, 0))
@@ -80,19 +80,19 @@ def model(
             requested_backend()
         except RenderError as e:
             _fail(str(e))
-    cfg = M.ModelConfig() if urdf is None else M.ModelConfig(urdf=str(urdf))
+    cfg = ModelConfig() if urdf is None else ModelConfig(urdf=str(urdf))
     try:
-        spec = M.build_spec(cfg)
+        spec = build_spec(cfg)
         mdl = spec.compile()
-    except M.ModelError as e:
+    except ModelError as e:
         _fail(str(e))
-    typer.echo(M.summary(mdl, cfg))
+    typer.echo(summary(mdl, cfg))
     if stand_seconds > 0:
-        data, rec = M.stand(mdl, stand_seconds)
-        k = len(M.SPRINGS)
+        data, rec = stand(mdl, stand_seconds)
+        k = len(SPRINGS)
         last = rec[-max(1, int(1.0 / mdl.opt.timestep)):]
         forces = last[:, 2:2 + k].mean(0)
-        weight = M.total_mass(mdl) * float(np.linalg.norm(mdl.opt.gravity))
+        weight = total_mass(mdl) * float(np.linalg.norm(mdl.opt.gravity))
         share = forces[-2:].sum() / weight
         typer.echo(f"quiet standing ({stand_seconds:g} s, PD hold; mean of the last second): springs carry "
                    f"{forces.sum():.1f} N of {weight:.1f} N weight; feet {forces[:-2].sum():.1f} N, crutches "

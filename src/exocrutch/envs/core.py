@@ -15,10 +15,11 @@ import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
-from exocrutch import model as M
-from exocrutch.envs import rewards as R
 from exocrutch.envs.config import EnvConfig
 from exocrutch.envs.reference import build_reference, in_stance, support_places, swing_lift
+from exocrutch.envs.rewards import foot_flat, reward_terms
+from exocrutch.model import (ARM_JOINTS, JOINTS, LEG_JOINTS, SPRINGS, Indices, ModelConfig, build_model, copy_model,
+                             load_compiled, total_mass)
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
@@ -26,11 +27,11 @@ STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 @functools.lru_cache(maxsize=8)
 def _compiled(urdf: str | None, xml_file: str | None, crutch_tip_lateral: float | None = None) -> mujoco.MjModel:
     if xml_file is not None:
-        return M.load_compiled(xml_file)
-    cfg = M.ModelConfig() if urdf is None else M.ModelConfig(urdf=urdf)
+        return load_compiled(xml_file)
+    cfg = ModelConfig() if urdf is None else ModelConfig(urdf=urdf)
     if crutch_tip_lateral is not None:  # the crutch tips placed wider: the fit follows
         cfg = cfg.replace(crutch=dataclasses.replace(cfg.crutch, tip_lateral=crutch_tip_lateral))
-    return M.build_model(cfg)
+    return build_model(cfg)
 
 
 def compiled_model(cfg: EnvConfig) -> mujoco.MjModel:
@@ -60,19 +61,19 @@ def reference_gait(cfg: EnvConfig):
 
 def load_model(cfg: EnvConfig) -> mujoco.MjModel:
     """A fresh copy of the configured model, with the arm PD installed as joint springs if asked for."""
-    model = M.copy_model(compiled_model(cfg))
+    model = copy_model(compiled_model(cfg))
     if cfg.arm_control == "pd":  # springs about the standing pose, damping integrated implicitly
         key = model.key("stand").id
-        for name in M.ARM_JOINTS:
+        for name in ARM_JOINTS:
             j = model.joint(name)
             model.jnt_stiffness[j.id] = cfg.arm_pd_stiffness
             model.dof_damping[j.dofadr[0]] = cfg.arm_pd_damping
             model.qpos_spring[j.qposadr[0]] = model.key_qpos[key][j.qposadr[0]]
     if cfg.action_mode == "pd":  # position servos: force = kp (target − q) − kd q̇, clipped to the torque limit
-        actuated = M.LEG_JOINTS + (M.ARM_JOINTS if cfg.arm_control == "policy" else ())
+        actuated = LEG_JOINTS + (ARM_JOINTS if cfg.arm_control == "policy" else ())
         for name in actuated:
             a = model.actuator(name).id
-            leg = name in M.LEG_JOINTS
+            leg = name in LEG_JOINTS
             kp = cfg.pd_leg_stiffness if leg else cfg.pd_arm_stiffness
             kd = cfg.pd_leg_damping if leg else cfg.pd_arm_damping
             limit = model.actuator_ctrlrange[a, 1]
@@ -98,8 +99,8 @@ def observation_layout(n_act: int, gait_clock: bool = False) -> list[tuple[str, 
     return [
         ("root_quaternion", 4, "unit quaternion (w, x, y, z), world frame"),
         ("root_height", 1, "m"),
-        ("joint_angles", 10, "rad, order " + ", ".join(M.JOINTS)),
-        ("spring_displacements", 10, "m, compression positive, order " + ", ".join(M.SPRINGS)),
+        ("joint_angles", 10, "rad, order " + ", ".join(JOINTS)),
+        ("spring_displacements", 10, "m, compression positive, order " + ", ".join(SPRINGS)),
         ("root_linear_velocity", 3, "m/s, world frame"),
         ("root_angular_velocity", 3, "rad/s, pelvis frame"),
         ("joint_velocities", 10, "rad/s"),
@@ -119,7 +120,7 @@ class Sim:
         self.cfg = cfg
         self.model = load_model(cfg)
         self.n = num_envs
-        self.idx = M.Indices.of(self.model)
+        self.idx = Indices.of(self.model)
         m = self.model
         self.actuated = self.idx.actuators if cfg.arm_control == "policy" else self.idx.actuators[:6]
         self.n_act = len(self.actuated)
@@ -135,7 +136,7 @@ class Sim:
             self._kd = -m.actuator_biasprm[self.actuated, 2].copy()
             self._target0 = m.key_qpos[m.key("stand").id][self._act_qpos]
             leg = cfg.pd_action_scale if cfg.pd_leg_action_scale is None else cfg.pd_leg_action_scale
-            self._action_scale = np.array([leg if jn_ in M.LEG_JOINTS else cfg.pd_action_scale for jn_ in jn])
+            self._action_scale = np.array([leg if jn_ in LEG_JOINTS else cfg.pd_action_scale for jn_ in jn])
         self.dt = m.opt.timestep * cfg.frame_skip
         self.nstate = mujoco.mj_stateSize(m, STATE_SPEC)
         self.num_threads = min(num_threads, num_envs)
@@ -161,10 +162,10 @@ class Sim:
         self.sole_height = np.zeros((self.n, 2))  # right, left: the lowest point of each foot's contact spheres
         self._sphere_radius = m.geom_size[self.idx.spring_geoms[:8], 0]
         if self.ref is not None:  # reference columns of the actuated joints, in actuator order
-            self._ref_cols = np.array([list(M.JOINTS).index(m.actuator(int(a)).name) for a in self.actuated])
+            self._ref_cols = np.array([list(JOINTS).index(m.actuator(int(a)).name) for a in self.actuated])
         self.has_clock = self.ref is not None and cfg.gait_clock
         self.obs_dim = sum(size for _, size, _ in observation_layout(self.n_act, self.has_clock))
-        self.body_weight = M.total_mass(m) * float(np.linalg.norm(m.opt.gravity))
+        self.body_weight = total_mass(m) * float(np.linalg.norm(m.opt.gravity))
         # state layout: [time, qpos, qvel, act, ...]
         self.q0, self.v0 = 1, 1 + m.nq
         key = m.key("stand").id
@@ -308,7 +309,7 @@ class Sim:
         w, x, y, z = qp[:, 3], qp[:, 4], qp[:, 5], qp[:, 6]
         # forward lean of the trunk: the pelvis z axis' tilt toward +x (rotation about +y), positive forward
         pitch = np.arctan2(2 * (x * z + w * y), 1 - 2 * (x * x + y * y))
-        j = {name: qp[:, self.idx.joint_qpos[k]] for k, name in enumerate(M.JOINTS)}
+        j = {name: qp[:, self.idx.joint_qpos[k]] for k, name in enumerate(JOINTS)}
         d = qp[:, self.idx.spring_qpos]
         forces = d * self.idx.spring_stiffness
         crutch_force = forces[:, -2:]
@@ -318,8 +319,8 @@ class Sim:
             "y_position": qp[:, 1],
             "z_position": qp[:, 2],
             "trunk_pitch": pitch,
-            "foot_flat_r": R.foot_flat(pitch, j["hip_r"], j["knee_r"], j["ankle_r"]),
-            "foot_flat_l": R.foot_flat(pitch, j["hip_l"], j["knee_l"], j["ankle_l"]),
+            "foot_flat_r": foot_flat(pitch, j["hip_r"], j["knee_r"], j["ankle_r"]),
+            "foot_flat_l": foot_flat(pitch, j["hip_l"], j["knee_l"], j["ankle_l"]),
             "foot_pitch_r": pitch + j["hip_r"] + j["knee_r"] + j["ankle_r"],
             "foot_pitch_l": pitch + j["hip_l"] + j["knee_l"] + j["ankle_l"],
             # the URDF's hip is extension-positive; the paper's hip angle is flexion-positive
@@ -339,7 +340,7 @@ class Sim:
     def evaluate(self, action: np.ndarray):
         """Reward terms and quantities after a step taken with ``action``."""
         q = self.quantities()
-        terms = R.reward_terms(q, np.clip(action, -1.0, 1.0), self.cfg)
+        terms = reward_terms(q, np.clip(action, -1.0, 1.0), self.cfg)
         lo, hi = self.cfg.healthy_z_range
         healthy = (q["z_position"] > lo) & (q["z_position"] < hi)
         if self.cfg.healthy_pitch_range is not None:

@@ -203,20 +203,20 @@ class ExoCrutchEnv(gym.Env):
             gym.logger.warn("render() called without a render_mode; make the env with render_mode='rgb_array', "
                             "'depth_array' or 'human'")
             return None
-        from exocrutch import render as R
+        from exocrutch.render import offscreen, open_viewer
 
         width, height, camera = self._render_args
         if self.render_mode == "human":
             if self.viewer is None:
                 # the scene alone, as Gymnasium's viewer; Tab / Shift+Tab show MuJoCo's panels
-                self.viewer = R.open_viewer(self.model, self.data, show_left_ui=False, show_right_ui=False)
+                self.viewer = open_viewer(self.model, self.data, show_left_ui=False, show_right_ui=False)
                 self._show()  # the first frame: the viewer has set up its own camera by then
                 self._aim_viewer(camera)
             else:
                 self._show()
             return None
         if self.viewer is None:
-            self.viewer = R.offscreen(self.model, self.data, width, height)
+            self.viewer = offscreen(self.model, self.data, width, height)
         return self.viewer.rgb(camera) if self.render_mode == "rgb_array" else self.viewer.depth(camera)
 
     def _aim_viewer(self, camera: str) -> None:

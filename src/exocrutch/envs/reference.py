@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from exocrutch import model as M
+from exocrutch.model import JOINTS
 
 #: the supports in reference order, and where each one's swing starts in the cycle (four-point gait)
 SUPPORTS = ("foot_r", "foot_l", "crutch_r", "crutch_l")
@@ -35,7 +35,7 @@ ELBOW_START, KNEE_START = 0.9, 0.4
 
 @dataclass(frozen=True)
 class GaitReference:
-    """One gait cycle sampled at ``phase`` (K,): joint angles and velocities in ``M.JOINTS`` order (K, 10),
+    """One gait cycle sampled at ``phase`` (K,): joint angles and velocities in ``model.JOINTS`` order (K, 10),
     the supports' places (K, 4, 2) in ``SUPPORTS`` order — forward from the pelvis and height above the floor
     of each foot's ankle and crutch tip's sphere centre [m] —, the pelvis height, its orientation (w, x, y, z)
     and forward speed."""
@@ -126,7 +126,7 @@ def support_places(model, data) -> np.ndarray:
 def _solve(model, data, root, targets, q, joint_qpos, joint_dof, iters: int = 60) -> np.ndarray:
     """Joint angles putting each support's point on its (x, z) target with flat feet (damped Gauss–Newton)."""
     jacp = np.zeros((3, model.nv))
-    lo, hi = model.jnt_range[[model.joint(n).id for n in M.JOINTS]].T
+    lo, hi = model.jnt_range[[model.joint(n).id for n in JOINTS]].T
     legs = {"foot_r": [0, 1, 2], "foot_l": [3, 4, 5]}
     for _ in range(iters):
         data.qpos[:7] = root
@@ -163,8 +163,8 @@ def build_reference(model: mujoco.MjModel, cfg, samples: int = 200) -> GaitRefer
     key = model.key("stand").id
     mujoco.mj_resetDataKeyframe(model, data, key)
     mujoco.mj_kinematics(model, data)
-    joint_qpos = np.array([model.joint(n).qposadr[0] for n in M.JOINTS])
-    joint_dof = np.array([model.joint(n).dofadr[0] for n in M.JOINTS])
+    joint_qpos = np.array([model.joint(n).qposadr[0] for n in JOINTS])
+    joint_dof = np.array([model.joint(n).dofadr[0] for n in JOINTS])
     root = data.qpos[:7].copy()
     stand = {s: p - root[:3] for s, p in _points(model, data).items()}
     for s in SUPPORTS:  # the supports' mean places: crutches within the arms' reach, feet behind the CoM
@@ -173,7 +173,7 @@ def build_reference(model: mujoco.MjModel, cfg, samples: int = 200) -> GaitRefer
     # the crutch-tip distance from the shoulder is longest near 0.5 rad of elbow flexion; the standing pose
     # (0.35) is on the extended side, which cannot shorten the arm by a lowered pelvis: start bent (and the
     # knees, straight in the standing pose, where shortening the leg has no first-order solution)
-    names = list(M.JOINTS)
+    names = list(JOINTS)
     for s, sign in (("r", 1.0), ("l", -1.0)):
         q[names.index(f"elbow_{s}")] = sign * ELBOW_START
         q[names.index(f"knee_{s}")] = KNEE_START

@@ -32,7 +32,7 @@ from exocrutch import EPISODE_STEPS, EVALUATION_CRUTCH_WEIGHT
 from exocrutch.envs.config import EnvConfig
 from exocrutch.envs.rewards import r_crutch_reaction_force
 
-from . import gaitanalysis as G
+from .gaitanalysis import GaitCriteria, analyse, summarise
 
 EVAL_SEED_BASE = 10_000  # evaluation episode i is reset with seed EVAL_SEED_BASE + i
 
@@ -257,13 +257,13 @@ class ContactKinematics:
     def __init__(self, model):
         import mujoco
 
-        from exocrutch import model as M
+        from exocrutch.model import Indices, spring_forces
         from exocrutch.envs.core import STATE_SPEC
 
         self.model, self.data, self.spec = model, mujoco.MjData(model), STATE_SPEC
-        self.idx = M.Indices.of(model)
+        self.idx = Indices.of(model)
         self.radius = model.geom_size[self.idx.spring_geoms, 0]
-        self._spring_forces = M.spring_forces
+        self._spring_forces = spring_forces
 
     def read(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         import mujoco
@@ -378,13 +378,13 @@ def eval_seeds(episodes: int, seeds: Iterable[int] | None = None) -> list[int]:
 def evaluate_run(run_dir: str | Path, episodes: int = 5, seeds: Iterable[int] | None = None,
                  max_steps: int = EPISODE_STEPS, weight: float = EVALUATION_CRUTCH_WEIGHT, write: bool = True,
                  progress: bool = True, save_trajectories: bool = False,
-                 criteria: G.GaitCriteria | None = None) -> dict[str, Any]:
+                 criteria: GaitCriteria | None = None) -> dict[str, Any]:
     """Evaluate ``run_dir/policy.pt`` deterministically (mean action, frozen observation normalisation) over
     ``episodes`` episodes with fixed reset seeds, each with the gait analysis under ``criteria``; write
     ``evaluation.json`` and ``evaluation.csv``."""
     from exocrutch.ppo import load_policy
 
-    criteria = criteria or G.GaitCriteria()
+    criteria = criteria or GaitCriteria()
     run_dir = check_run(run_dir)
     try:
         policy = load_policy(run_dir / "policy.pt")
@@ -400,7 +400,7 @@ def evaluate_run(run_dir: str | Path, episodes: int = 5, seeds: Iterable[int] | 
             it = tqdm(seed_list, desc=f"evaluate {run_dir.name}", unit="ep", leave=False)
         for i, s in enumerate(it):
             tr, _ = rollout(policy, env, s, max_steps)
-            gait = G.analyse(tr, criteria)
+            gait = analyse(tr, criteria)
             per_ep.append({**episode_metrics(tr, weight), **gait.metrics, "seed": float(s), **gait.summary()})
             if save_trajectories:
                 tr.save_npz(run_dir / f"eval_traj_{i}.npz")
@@ -412,7 +412,7 @@ def evaluate_run(run_dir: str | Path, episodes: int = 5, seeds: Iterable[int] | 
               "deterministic": True, "env_config": _jsonable(env_cfg),
               "trained_w_crutch_reaction_force": (env_cfg.get("scales") or {}).get("crutch_reaction_force"),
               "policy_iteration": policy.meta.get("iteration"), "metrics": summary,
-              "gait": G.summarise(per_ep, criteria), "episodes": per_ep}
+              "gait": summarise(per_ep, criteria), "episodes": per_ep}
     if write:
         write_evaluation(run_dir, result)
     return result

@@ -10,7 +10,8 @@ import numpy as np
 
 from exocrutch import EPISODE_STEPS
 
-from . import gaitanalysis as G
+from .gaitanalysis import (CLINICAL_NAME, CLINICAL_SIGN, SUPPORT_LABEL, SUPPORT_SHORT, SUPPORTS, GaitAnalysis,
+                           GaitCriteria, analyse, cycle_angles, runs, sole_height)
 from .evaluate import EVAL_SEED_BASE, EvaluationError, check_run, make_eval_env, rollout
 from .plots import pyplot, save_figure
 
@@ -29,9 +30,9 @@ def strip_indices(n_frames: int, count: int, span: int | None) -> list[int]:
     return sorted(set(np.linspace(0, last, count).round().astype(int).tolist()))
 
 
-def loaded_supports(ga: G.GaitAnalysis, step: int) -> list[str]:
-    """The supports loaded at ``step`` (``G.SUPPORTS`` order)."""
-    return [s for s in G.SUPPORTS if ga.phases[s][step]]
+def loaded_supports(ga: GaitAnalysis, step: int) -> list[str]:
+    """The supports loaded at ``step`` (``gaitanalysis.SUPPORTS`` order)."""
+    return [s for s in SUPPORTS if ga.phases[s][step]]
 
 
 def plot_strip(frames: list[np.ndarray], times: list[float], loaded: list[list[str]], out: Path,
@@ -46,14 +47,14 @@ def plot_strip(frames: list[np.ndarray], times: list[float], loaded: list[list[s
         ax.set_xticks([])
         ax.set_yticks([])
         ax.set_title(f"t = {t:.2f} s", fontsize=10)
-        ax.set_xlabel(" ".join(G.SUPPORT_SHORT[s] for s in sup) or "no support", fontsize=10)
+        ax.set_xlabel(" ".join(SUPPORT_SHORT[s] for s in sup) or "no support", fontsize=10)
     fig.suptitle((title + "\n" if title else "") + "below each frame: the loaded supports (RF/LF right/left foot, "
                  "RC/LC right/left crutch tip)", fontsize=9)
     fig.tight_layout()
     return save_figure(plt, fig, out)
 
 
-def footfall_window(tr, ga: G.GaitAnalysis, cycles: int = 3, fallback_s: float = 5.0) -> tuple[int, int]:
+def footfall_window(tr, ga: GaitAnalysis, cycles: int = 3, fallback_s: float = 5.0) -> tuple[int, int]:
     """Steps [a, b) of the footfall diagram: ``cycles`` right-foot gait cycles from its second touchdown (the
     first step from standing left out), or the first ``fallback_s`` seconds where the feet do not cycle."""
     td = ga.touchdowns["foot_r"]
@@ -62,7 +63,7 @@ def footfall_window(tr, ga: G.GaitAnalysis, cycles: int = 3, fallback_s: float =
     return 0, min(tr.steps, int(round(fallback_s / tr.dt)))
 
 
-def plot_footfall(tr, ga: G.GaitAnalysis, out: Path, title: str = "") -> Path:
+def plot_footfall(tr, ga: GaitAnalysis, out: Path, title: str = "") -> Path:
     """The support diagram: when each of the four supports is loaded (bars) over a few gait cycles, and below it
     the height of each support's lowest point above the floor."""
     plt = pyplot()
@@ -70,12 +71,12 @@ def plot_footfall(tr, ga: G.GaitAnalysis, out: Path, title: str = "") -> Path:
     t = np.arange(tr.steps) * tr.dt + tr.dt
     fig, (ax, ax_h) = plt.subplots(2, 1, figsize=(9.5, 5.6), sharex=True, gridspec_kw={"height_ratios": [1.1, 1]})
     for row, s in enumerate(FOOTFALL_ROWS):
-        starts, lengths, values = G.runs(ga.phases[s][a:b])
+        starts, lengths, values = runs(ga.phases[s][a:b])
         bars = [(t[a + i] - 0.5 * tr.dt, n * tr.dt) for i, n, v in zip(starts, lengths, values) if v]
         ax.broken_barh(bars, (row - 0.35, 0.7), color=SUPPORT_COLOR[s])
-        ax_h.plot(t[a:b], 100.0 * G.sole_height(tr, s)[a:b], color=SUPPORT_COLOR[s], lw=1.2,
-                  label=G.SUPPORT_LABEL[s])
-    ax.set_yticks(range(len(FOOTFALL_ROWS)), [G.SUPPORT_LABEL[s] for s in FOOTFALL_ROWS])
+        ax_h.plot(t[a:b], 100.0 * sole_height(tr, s)[a:b], color=SUPPORT_COLOR[s], lw=1.2,
+                  label=SUPPORT_LABEL[s])
+    ax.set_yticks(range(len(FOOTFALL_ROWS)), [SUPPORT_LABEL[s] for s in FOOTFALL_ROWS])
     ax.set_ylim(-0.6, len(FOOTFALL_ROWS) - 0.4)
     ax.invert_yaxis()
     ax.grid(axis="x", alpha=0.3)
@@ -94,13 +95,13 @@ def plot_footfall(tr, ga: G.GaitAnalysis, out: Path, title: str = "") -> Path:
     return save_figure(plt, fig, out)
 
 
-def plot_gait_cycle(tr, ga: G.GaitAnalysis, out: Path, title: str = "") -> Path:
+def plot_gait_cycle(tr, ga: GaitAnalysis, out: Path, title: str = "") -> Path:
     """Hip flexion, knee flexion and ankle dorsiflexion over the normalised gait cycle of each leg, mean ± std
     over its cycles, with the mean toe-off."""
     plt = pyplot()
     fig, axes = plt.subplots(1, 3, figsize=(11.5, 4.0), sharex=True)
-    curves = {side: G.cycle_angles(tr, ga, side) for side in "rl"}
-    for ax, joint in zip(axes, G.CLINICAL_SIGN):
+    curves = {side: cycle_angles(tr, ga, side) for side in "rl"}
+    for ax, joint in zip(axes, CLINICAL_SIGN):
         for side, colour in (("r", "C0"), ("l", "C2")):
             cv = curves[side]
             if not cv["cycles"]:
@@ -111,7 +112,7 @@ def plot_gait_cycle(tr, ga: G.GaitAnalysis, out: Path, title: str = "") -> Path:
             ax.fill_between(cv["cycle"], m - s, m + s, color=colour, alpha=0.2, lw=0, label=f"{name}: ± std")
             if np.isfinite(cv["toe_off"]):
                 ax.axvline(cv["toe_off"], color=colour, ls="--", lw=0.8, label=f"{name}: mean toe-off")
-        ax.set_title(G.CLINICAL_NAME[joint], fontsize=10)
+        ax.set_title(CLINICAL_NAME[joint], fontsize=10)
         ax.set_xlabel("gait cycle (% from touchdown to touchdown)")
         ax.set_ylabel("angle (deg)")
         ax.set_xlim(0, 100)
@@ -130,7 +131,7 @@ def plot_gait_cycle(tr, ga: G.GaitAnalysis, out: Path, title: str = "") -> Path:
     return save_figure(plt, fig, out)
 
 
-def gait_figures(tr, ga: G.GaitAnalysis, out_dir: Path, title: str = "") -> dict[str, Path]:
+def gait_figures(tr, ga: GaitAnalysis, out_dir: Path, title: str = "") -> dict[str, Path]:
     """``footfall.png`` and ``gait_cycle.png`` of one analysed episode in ``out_dir``."""
     out_dir = Path(out_dir)
     return {"footfall": plot_footfall(tr, ga, out_dir / "footfall.png", title),
@@ -138,7 +139,7 @@ def gait_figures(tr, ga: G.GaitAnalysis, out_dir: Path, title: str = "") -> dict
 
 
 def analyse_run(run_dir: str | Path, out_dir: str | Path | None = None, seed: int = EVAL_SEED_BASE,
-                steps: int = EPISODE_STEPS, criteria: G.GaitCriteria | None = None) -> dict[str, Path]:
+                steps: int = EPISODE_STEPS, criteria: GaitCriteria | None = None) -> dict[str, Path]:
     """Roll out the deterministic policy of ``run_dir`` (no rendering) for one evaluation episode and write its
     :func:`gait_figures` into ``out_dir`` (default the run)."""
     run_dir = check_run(run_dir)
@@ -148,7 +149,7 @@ def analyse_run(run_dir: str | Path, out_dir: str | Path | None = None, seed: in
         tr, _ = rollout(policy, env, seed, steps)
     finally:
         env.close()
-    ga = G.analyse(tr, criteria)
+    ga = analyse(tr, criteria)
     return gait_figures(tr, ga, Path(out_dir) if out_dir is not None else run_dir, _title(run_dir, seed))
 
 
@@ -156,7 +157,7 @@ def render_run(run_dir: str | Path, out_dir: str | Path | None = None, seed: int
                seconds: float = 20.0, strip_frames: int = 8, strip_seconds: float = 2.0,
                strip_start: float = 0.0, camera: str = "side", width: int = 480, height: int = 480,
                fps: int = 25, video: bool = True, progress: bool = True,
-               criteria: G.GaitCriteria | None = None) -> dict[str, Any]:
+               criteria: GaitCriteria | None = None) -> dict[str, Any]:
     """Roll out the deterministic policy of ``run_dir`` (evaluation seed ``seed``) for ``seconds`` and write
     ``gait_strip.png`` (``strip_frames`` frames over ``strip_seconds`` from ``strip_start``, annotated),
     ``episode.mp4`` (``fps`` frames per second of simulated time) and the episode's :func:`gait_figures` into
@@ -179,7 +180,7 @@ def render_run(run_dir: str | Path, out_dir: str | Path | None = None, seed: int
         env.close()
     if not frames:
         raise EvaluationError(f"{run_dir}: rendering produced no frame")
-    ga = G.analyse(tr, criteria)
+    ga = analyse(tr, criteria)
     first = min(int(round(strip_start / (every * dt))), len(frames) - 1)
     idx = [first + i for i in strip_indices(len(frames) - first, strip_frames,
                                             int(round(strip_seconds / (every * dt))))]

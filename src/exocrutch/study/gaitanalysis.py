@@ -27,13 +27,13 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from exocrutch import model as M
+from exocrutch.model import JOINTS, SPRINGS
 
 SUPPORTS = ("foot_r", "foot_l", "crutch_r", "crutch_l")
 SUPPORT_LABEL = {"foot_r": "right foot", "foot_l": "left foot", "crutch_r": "right crutch", "crutch_l": "left crutch"}
 SUPPORT_SHORT = {"foot_r": "RF", "foot_l": "LF", "crutch_r": "RC", "crutch_l": "LC"}
 #: the contact spheres (indices into ``model.SPRINGS``) that make each support
-SUPPORT_POINTS = {s: tuple(i for i, n in enumerate(M.SPRINGS) if n.startswith(s)) for s in SUPPORTS}
+SUPPORT_POINTS = {s: tuple(i for i, n in enumerate(SPRINGS) if n.startswith(s)) for s in SUPPORTS}
 FEET = ("foot_r", "foot_l")
 CRUTCHES = ("crutch_r", "crutch_l")
 #: the crutch gaits, each a cycle of landings (sets of supports touching down together), as clinical texts teach
@@ -447,7 +447,7 @@ def cycle_angles(tr, ga: GaitAnalysis, side: str, points: int = 101) -> dict[str
                for a, b in zip(td[:-1], td[1:]) if np.any((lo > a) & (lo < b))]
     out["toe_off"] = _mean(toe_off)
     for joint, sign in CLINICAL_SIGN.items():
-        angle = sign * np.degrees(tr.joint_angle[:, list(M.JOINTS).index(f"{joint}_{side}")])
+        angle = sign * np.degrees(tr.joint_angle[:, list(JOINTS).index(f"{joint}_{side}")])
         curves = np.array([np.interp(np.linspace(a, b, points), steps, angle) for a, b in zip(td[:-1], td[1:])])
         out[joint] = (curves.mean(0), curves.std(0)) if len(curves) else (np.full(points, np.nan),) * 2
     return out

@@ -117,13 +117,13 @@ def validate(spec: SweepSpec) -> None:
 
 def _check_model_files(env_cfg) -> None:
     """The subject URDF or compiled XML the runs would load exists and is one (ModelError otherwise)."""
-    from exocrutch import model as M
+    from exocrutch.model import ModelError, check_subject
 
     if env_cfg.xml_file is not None:
         if not Path(env_cfg.xml_file).is_file():
-            raise M.ModelError(f"{env_cfg.xml_file}: model XML not found")
+            raise ModelError(f"{env_cfg.xml_file}: model XML not found")
     elif env_cfg.urdf is not None:
-        M.check_subject(env_cfg.urdf)
+        check_subject(env_cfg.urdf)
 
 
 # =============================================================================================
