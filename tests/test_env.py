@@ -122,7 +122,7 @@ def test_quantities_from_a_constructed_state(env):
     sim._compute_derived(np.array([0]))
     q = sim.quantities()
     assert q["crutch_force_r"][0] == pytest.approx(0.001 * i.spring_stiffness[-2])
-    terms, _, healthy = sim.evaluate(np.zeros((1, sim.n_act)))
+    terms, _, healthy = sim.step_outcome(np.zeros((1, sim.n_act)))
     assert terms["dont_fall"][0] == 0 and not healthy[0]
     assert terms["ensure_crutch_contact"][0] == -2.0
     # standing keyframe: trunk leans 0.35 rad, feet flat, hips flexed

@@ -313,7 +313,7 @@ class Sim:
         d = qp[:, self.idx.spring_qpos]
         forces = d * self.idx.spring_stiffness
         crutch_force = forces[:, -2:]
-        q = {
+        quantities = {
             "x_velocity": (self.com[:, 0] - self.com_before[:, 0]) / self.dt,
             "x_position": qp[:, 0],
             "y_position": qp[:, 1],
@@ -333,20 +333,22 @@ class Sim:
             "foot_force_r": np.maximum(forces[:, 0:4], 0.0).sum(1),
             "foot_force_l": np.maximum(forces[:, 4:8], 0.0).sum(1),
         }
-        q["crutch_load_bw"] = 100.0 * (q["crutch_force_r"] + q["crutch_force_l"]) / self.body_weight
-        q.update(self._gait_quantities(qp, np.maximum(forces, 0.0)))
-        return q
+        quantities["crutch_load_bw"] = (100.0 * (quantities["crutch_force_r"] + quantities["crutch_force_l"])
+                                        / self.body_weight)
+        quantities.update(self._gait_quantities(qp, np.maximum(forces, 0.0)))
+        return quantities
 
-    def evaluate(self, action: np.ndarray):
-        """Reward terms and quantities after a step taken with ``action``."""
-        q = self.quantities()
-        terms = reward_terms(q, np.clip(action, -1.0, 1.0), self.cfg)
+    def step_outcome(self, action: np.ndarray):
+        """What a step taken with ``action`` gave: (weighted reward terms, :meth:`quantities`, healthy flags),
+        each over the batch."""
+        quantities = self.quantities()
+        terms = reward_terms(quantities, np.clip(action, -1.0, 1.0), self.cfg)
         lo, hi = self.cfg.healthy_z_range
-        healthy = (q["z_position"] > lo) & (q["z_position"] < hi)
+        healthy = (quantities["z_position"] > lo) & (quantities["z_position"] < hi)
         if self.cfg.healthy_pitch_range is not None:
             plo, phi = self.cfg.healthy_pitch_range
-            healthy &= (q["trunk_pitch"] > plo) & (q["trunk_pitch"] < phi)
-        return terms, q, healthy
+            healthy &= (quantities["trunk_pitch"] > plo) & (quantities["trunk_pitch"] < phi)
+        return terms, quantities, healthy
 
     # ------------------------------------------------------------------ for the single env's MuJoCo surface
     @property

@@ -23,9 +23,9 @@ def task_config(preset: str = "paper", **kwargs) -> EnvConfig:
     return EnvConfig.from_preset(preset, **{k: v for k, v in kwargs.items() if k not in SIMULATOR_KWARGS})
 
 
-def _info(terms: dict, q: dict, i: int, unstable: bool) -> dict:
+def _info(terms: dict, quantities: dict, i: int, unstable: bool) -> dict:
     info = {f"reward_{k}": float(v[i]) for k, v in terms.items()}
-    info.update({k: float(v[i]) for k, v in q.items()})
+    info.update({k: float(v[i]) for k, v in quantities.items()})
     info["unstable"] = bool(unstable)
     return info
 
@@ -176,17 +176,17 @@ class ExoCrutchEnv(gym.Env):
         self.sim.reset_state(0, self.np_random)
         self.sim.ctrl[0] = 0.0
         self._sync_data()
-        q = self.sim.quantities()
+        quantities = self.sim.quantities()
         if self.render_mode == "human":
             self.render()
-        return self.sim.observation()[0], {**{k: float(v[0]) for k, v in q.items()}, **self._motor_info()}
+        return self.sim.observation()[0], {**{k: float(v[0]) for k, v in quantities.items()}, **self._motor_info()}
 
     def step(self, action):
         a = np.asarray(action, dtype=np.float64)
         if a.shape != self.action_space.shape:
             raise ValueError(f"action has shape {a.shape}; expected {self.action_space.shape}")
         unstable = self.sim.step(a[None])
-        terms, q, healthy = self.sim.evaluate(a[None])
+        terms, quantities, healthy = self.sim.step_outcome(a[None])
         if unstable[0]:
             terms = {k: np.zeros(1) for k in terms}
         self._sync_data()
@@ -194,7 +194,7 @@ class ExoCrutchEnv(gym.Env):
         terminated = bool(unstable[0] or (self.config.terminate_when_unhealthy and not healthy[0]))
         if self.render_mode == "human":
             self.render()
-        info = {**_info(terms, q, 0, unstable[0]), **self._motor_info()}
+        info = {**_info(terms, quantities, 0, unstable[0]), **self._motor_info()}
         return self.sim.observation()[0], reward, terminated, False, info
 
     def render(self):

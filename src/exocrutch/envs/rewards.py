@@ -104,30 +104,29 @@ def r_support(support_match):
     return support_match
 
 
-def unweighted_terms(q: dict, action, cfg) -> dict:
-    """Each term of eq. 18 without its weight, from the quantities ``q`` (see ``core.Sim.quantities``) and the
+def unweighted_terms(quantities: dict, action, cfg) -> dict:
+    """Each term of eq. 18 without its weight, from the ``quantities`` (see ``core.Sim.quantities``) and the
     normalised action; ``cfg`` is an ``EnvConfig`` (targets and thresholds)."""
     lo, hi = cfg.healthy_z_range
+    d_right, d_left = quantities["crutch_displacement_r"], quantities["crutch_displacement_l"]
     return {
-        "walk": r_walk(q["x_velocity"], cfg.desired_velocity, cfg.c_walk),
-        "walk_straight": r_walk_straight(q["y_position"]),
-        "dont_fall": r_dont_fall(q["z_position"], lo, hi),
+        "walk": r_walk(quantities["x_velocity"], cfg.desired_velocity, cfg.c_walk),
+        "walk_straight": r_walk_straight(quantities["y_position"]),
+        "dont_fall": r_dont_fall(quantities["z_position"], lo, hi),
         "action": r_action(action),
-        "orientation": r_orientation(q["trunk_pitch"], cfg.orientation_target),
-        "flat_contact": r_flat_contact(q["foot_flat_r"], q["foot_flat_l"]),
-        "crutch_reaction_force": r_crutch_reaction_force(q["crutch_displacement_r"], q["crutch_displacement_l"],
-                                                         cfg.crutch_force_exponent),
-        "hip_angle": r_hip_angle(q["hip_flexion_r"], q["hip_flexion_l"]),
-        "ensure_crutch_contact": r_ensure_crutch_contact(q["crutch_displacement_r"], q["crutch_displacement_l"],
-                                                         cfg.crutch_contact_threshold),
-        "imitation": r_imitation(q["imitation_error"], cfg.imitation_sigma),
-        "end_effector": r_end_effector(q["end_effector_error"], cfg.end_effector_sigma),
-        "support": r_support(q["support_match"]),
-        "foot_slip": r_foot_slip(q["foot_slip_speed"]),
-        "swing_clearance": r_swing_clearance(q["swing_clearance_shortfall"]),
+        "orientation": r_orientation(quantities["trunk_pitch"], cfg.orientation_target),
+        "flat_contact": r_flat_contact(quantities["foot_flat_r"], quantities["foot_flat_l"]),
+        "crutch_reaction_force": r_crutch_reaction_force(d_right, d_left, cfg.crutch_force_exponent),
+        "hip_angle": r_hip_angle(quantities["hip_flexion_r"], quantities["hip_flexion_l"]),
+        "ensure_crutch_contact": r_ensure_crutch_contact(d_right, d_left, cfg.crutch_contact_threshold),
+        "imitation": r_imitation(quantities["imitation_error"], cfg.imitation_sigma),
+        "end_effector": r_end_effector(quantities["end_effector_error"], cfg.end_effector_sigma),
+        "support": r_support(quantities["support_match"]),
+        "foot_slip": r_foot_slip(quantities["foot_slip_speed"]),
+        "swing_clearance": r_swing_clearance(quantities["swing_clearance_shortfall"]),
     }
 
 
-def reward_terms(q: dict, action, cfg) -> dict:
+def reward_terms(quantities: dict, action, cfg) -> dict:
     """Every term weighted by ``cfg.scales`` (eq. 18: the total reward is the plain sum of the values)."""
-    return {k: cfg.scales[k] * v for k, v in unweighted_terms(q, action, cfg).items()}
+    return {k: cfg.scales[k] * v for k, v in unweighted_terms(quantities, action, cfg).items()}

@@ -69,8 +69,8 @@ class ExoCrutchVectorEnv(VectorEnv):
             self._rngs = [seeding.np_random(s)[0] for s in seeds]
         self._reset_envs(np.arange(self.num_envs))
         self._needs_reset[:] = False
-        q = self.sim.quantities()
-        return self.sim.observation(), q
+        quantities = self.sim.quantities()
+        return self.sim.observation(), quantities
 
     def step(self, actions):
         a = np.asarray(actions, dtype=np.float64)
@@ -78,7 +78,7 @@ class ExoCrutchVectorEnv(VectorEnv):
             raise ValueError(f"actions have shape {a.shape}; expected {self.action_space.shape}")
         pending = np.flatnonzero(self._needs_reset)  # next-step mode: these envs only reset this step
         unstable = self.sim.step(a)
-        terms, q, healthy = self.sim.evaluate(a)
+        terms, quantities, healthy = self.sim.step_outcome(a)
         for v in terms.values():
             v[unstable] = 0.0
         reward = sum(terms.values())
@@ -86,7 +86,7 @@ class ExoCrutchVectorEnv(VectorEnv):
         self._elapsed += 1
         truncated = (self._elapsed >= self.max_episode_steps) & ~terminated
         info = {f"reward_{k}": v for k, v in terms.items()}
-        info.update(q)
+        info.update(quantities)
         info["unstable"] = unstable
         done = terminated | truncated
         if self.autoreset_mode == AutoresetMode.SAME_STEP:
