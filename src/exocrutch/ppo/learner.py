@@ -40,9 +40,9 @@ def explained_variance(y_pred: np.ndarray, y: np.ndarray) -> float:
 def autograd_gradient(params: torch.Tensor, batch: dict[str, torch.Tensor], coefs: LossCoefs,
                       spec: NetSpec) -> tuple[torch.Tensor, torch.Tensor]:
     """(flat gradient of the PPO loss, stats [pg, v, entropy, kl, clipfrac]) by autograd: the reference path."""
-    p = params.detach().requires_grad_(True)
-    loss, stats = ppo_loss_autograd(views(p, spec), batch, coefs, spec)
-    (grad,) = torch.autograd.grad(loss, p)
+    leaf = params.detach().requires_grad_(True)
+    loss, stats = ppo_loss_autograd(views(leaf, spec), batch, coefs, spec)
+    (grad,) = torch.autograd.grad(loss, leaf)
     return grad, stats
 
 
@@ -73,9 +73,9 @@ class Learner:
         if self.cfg.norm_obs and valid.any():
             self.obs_norm.update(raw_obs if valid.all() else raw_obs[valid])
         inputs = preprocess_np(self.obs_norm(raw_obs), self.spec)
-        mu, std, v = np_forward(self.np_params, inputs, self.spec)
+        mu, std, values = np_forward(self.np_params, inputs, self.spec)
         actions = mu + std * self.rng.standard_normal(mu.shape, dtype=np.float32)
-        return inputs, actions, np_gaussian_logp(actions, mu, std), v
+        return inputs, actions, np_gaussian_logp(actions, mu, std), values
 
     def value(self, raw_obs: np.ndarray) -> np.ndarray:
         return np_forward(self.np_params, preprocess_np(self.obs_norm(raw_obs), self.spec), self.spec)[2]
@@ -112,11 +112,11 @@ class Learner:
     def _autograd_update(self, samples: Samples, perms: np.ndarray) -> tuple[np.ndarray, int]:
         """The reference: autograd gradient, global-norm clip, torch's fused Adam, minibatch by minibatch."""
         data = {k: torch.from_numpy(x) for k, x in samples._asdict().items()}
-        stats_sum, n_mb, mb = np.zeros(5, np.float64), 0, self.cfg.minibatch_size
+        stats_sum, n_mb, size = np.zeros(5, np.float64), 0, self.cfg.minibatch_size
         for perm in perms:
             shuffled = {k: x.index_select(0, torch.from_numpy(perm)) for k, x in data.items()}
-            for s in range(0, len(perm), mb):
-                batch = {k: x[s:s + mb] for k, x in shuffled.items()}
+            for start in range(0, len(perm), size):
+                batch = {k: x[start:start + size] for k, x in shuffled.items()}
                 self.params.grad, stats = autograd_gradient(self.params, batch, self.coefs, self.spec)
                 stats_sum += stats.numpy()
                 clip_grad_norm_(self.params.grad, self.cfg.max_grad_norm)
@@ -147,12 +147,12 @@ class Learner:
         self.reward_scaler.load_state_dict(state["reward_scaler"])
         rng = state["rng"]
         self.rng.bit_generator.state = rng["trainer"]
-        n = rng["numpy"]
-        np.random.set_state(("MT19937", np.asarray(n["key"], np.uint32), n["pos"], n["has_gauss"],
-                             n["cached_gaussian"]))
+        np_rng = rng["numpy"]
+        np.random.set_state(("MT19937", np.asarray(np_rng["key"], np.uint32), np_rng["pos"], np_rng["has_gauss"],
+                             np_rng["cached_gaussian"]))
         torch.set_rng_state(torch.from_numpy(np.asarray(rng["torch"], np.uint8)))
-        py = rng["python"]
-        random.setstate((py["version"], tuple(int(x) for x in py["state"]), py["gauss_next"]))
+        py_rng = rng["python"]
+        random.setstate((py_rng["version"], tuple(int(x) for x in py_rng["state"]), py_rng["gauss_next"]))
 
 
 def pack_state(params: torch.Tensor, optimizer: dict, obs_norm: dict, reward_scaler: dict, rng: dict) -> dict:

@@ -149,37 +149,37 @@ class RolloutCollector:
     def collect(self, learner, gamma: float, gae_lambda: float) -> Rollout:
         """``num_steps`` steps of every env with ``learner``'s policy, then the GAE targets."""
         N, T = self.envs.num_envs, self.num_steps
-        ro = Rollout.empty(T, N, learner.spec.obs_dim, learner.spec.act_dim)
+        rollout = Rollout.empty(T, N, learner.spec.obs_dim, learner.spec.act_dim)
         self.episodes.start_rollout()
         for t in range(T):
             t0 = time.perf_counter()
             valid = ~self.pending
-            ro.inputs[t], ro.actions[t], ro.logp[t], ro.values[t] = learner.act(
+            rollout.inputs[t], rollout.actions[t], rollout.logp[t], rollout.values[t] = learner.act(
                 np.asarray(self.next_obs, np.float64), valid)
             t1 = time.perf_counter()
-            next_obs, reward, term, trunc, info = self.envs.step(np.clip(ro.actions[t], self.action_low,
+            next_obs, reward, term, trunc, info = self.envs.step(np.clip(rollout.actions[t], self.action_low,
                                                                          self.action_high))
             t2 = time.perf_counter()
-            ro.policy_s += t1 - t0
-            ro.sim_s += t2 - t1
+            rollout.policy_s += t1 - t0
+            rollout.sim_s += t2 - t1
             self.next_obs = np.asarray(next_obs)
             reward = np.asarray(reward, np.float64)
             term, trunc = np.asarray(term, bool), np.asarray(trunc, bool)
             done = (term | trunc) & valid
             truncated = done & ~term  # bootstrap with V(final observation); a termination's next value is 0
             if truncated.any():
-                ro.boot_values[t][truncated] = learner.value(self._final_obs(info, truncated))
-            ro.rewards[t] = learner.reward_scaler(reward, done, valid)
-            ro.dones[t] = done | ~valid  # invalid (reset) steps are cut out of the GAE recursion
-            ro.valid[t] = valid
+                rollout.boot_values[t][truncated] = learner.value(self._final_obs(info, truncated))
+            rollout.rewards[t] = learner.reward_scaler(reward, done, valid)
+            rollout.dones[t] = done | ~valid  # invalid (reset) steps are cut out of the GAE recursion
+            rollout.valid[t] = valid
             self._count_episodes(reward, valid, done, info)
             self.pending = done if self.autoreset == NEXT_STEP else self._no_pending
         last_values = learner.value(self.next_obs)
-        ro.advantages, ro.returns = compute_gae(
-            ro.rewards, ro.values.astype(np.float64), ro.dones, ro.boot_values.astype(np.float64),
+        rollout.advantages, rollout.returns = compute_gae(
+            rollout.rewards, rollout.values.astype(np.float64), rollout.dones, rollout.boot_values.astype(np.float64),
             last_values.astype(np.float64), gamma, gae_lambda)
-        ro.episodes = self.episodes.summary()
-        return ro
+        rollout.episodes = self.episodes.summary()
+        return rollout
 
     def _final_obs(self, info: dict, which: np.ndarray) -> np.ndarray:
         if self.autoreset == SAME_STEP:
@@ -188,13 +188,13 @@ class RolloutCollector:
 
     def _count_episodes(self, reward: np.ndarray, valid: np.ndarray, done: np.ndarray, info: dict) -> None:
         """Episode statistics in raw (unscaled) rewards."""
-        ep = self.episodes
-        ep.add(reward, valid)
+        episodes = self.episodes
+        episodes.add(reward, valid)
         if self.autoreset == SAME_STEP:
-            ep.add_info(info, valid & ~done)
+            episodes.add_info(info, valid & ~done)
             if done.any() and "final_info" in info:
-                ep.add_info(info["final_info"], done)
+                episodes.add_info(info["final_info"], done)
         else:
-            ep.add_info(info, valid)
+            episodes.add_info(info, valid)
         if done.any():
-            ep.end(done)
+            episodes.end(done)

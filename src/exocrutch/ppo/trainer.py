@@ -141,9 +141,9 @@ class CsvLog:
 
     def _rewrite(self, rows: list[dict]) -> None:
         text = io.StringIO(newline="")
-        w = csv.DictWriter(text, fieldnames=self.columns, restval="nan")
-        w.writeheader()
-        w.writerows(rows)
+        writer = csv.DictWriter(text, fieldnames=self.columns, restval="nan")
+        writer.writeheader()
+        writer.writerows(rows)
         atomic_write(self.path, text.getvalue())
 
     def append(self, row: dict) -> None:
@@ -241,8 +241,9 @@ def _read_resume_checkpoint(cfg: PPOConfig, run_dir: Path) -> dict:
         raise CheckpointError(f"cannot resume: saved {saved_cfg_path} is invalid ({e})") from None
     diff = saved.resume_diff(cfg)
     if diff:
-        a, b = saved.to_dict(), cfg.to_dict()
-        parts = [f"{k} (saved {a[k]!r}, given {b[k]!r})" if k in a else k for k in diff]
+        saved_values, given_values = saved.to_dict(), cfg.to_dict()
+        parts = [f"{k} (saved {saved_values[k]!r}, given {given_values[k]!r})" if k in saved_values else k
+                 for k in diff]
         raise ConfigError(f"cannot resume {run_dir}: config differs from the saved run in {'; '.join(parts)}")
     paths = checkpoint_paths(run_dir)
     if not paths:
