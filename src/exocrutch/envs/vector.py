@@ -7,6 +7,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from exocrutch import EPISODE_STEPS
 from exocrutch.envs.config import EnvConfig
 from exocrutch.envs.core import Sim
 
@@ -25,7 +26,7 @@ class ExoCrutchVectorEnv(VectorEnv):
     """
 
     def __init__(self, num_envs: int = 1, preset: str = "paper", num_threads: int = 1,
-                 max_episode_steps: int = 2000, autoreset_mode: str | AutoresetMode = AutoresetMode.SAME_STEP,
+                 max_episode_steps: int = EPISODE_STEPS, autoreset_mode: str | AutoresetMode = AutoresetMode.SAME_STEP,
                  render_mode: str | None = None, **kwargs):
         self.config = EnvConfig.from_preset(preset, **kwargs)
         self.sim = Sim(self.config, num_envs=num_envs, num_threads=num_threads)
