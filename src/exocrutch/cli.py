@@ -212,8 +212,9 @@ def _study_errors():
 @app.command()
 def sweep(
     sweep_dir: Path = typer.Argument(..., help="sweep folder (created; re-running continues it)"),
-    weights: str = typer.Option("0,1e4,2e4,3e4,4e4", help="w_crutch_reaction_force values (Table IV; 0 = baseline)"),
-    seeds: str = typer.Option("0,1,2,3,4", help="seeds, the same for every weight"),
+    weights: Optional[str] = typer.Option(None, help="w_crutch_reaction_force values (Table IV; 0 = baseline; "
+                                          "default: the paper's, study.PAPER_WEIGHTS)"),
+    seeds: Optional[str] = typer.Option(None, help="seeds, the same for every weight (default: study.PAPER_SEEDS)"),
     preset: str = typer.Option("paper", help="PPO preset (configs/ppo_<name>.yaml) or a YAML file"),
     env_preset: Optional[str] = typer.Option(None, help="environment preset (paper | tuned) -> env_kwargs.preset"),
     set_: list[str] = typer.Option([], "--set", help="config override key=value (env_kwargs.name=value too)"),
@@ -225,13 +226,14 @@ def sweep(
                                       "env_id module (imports and runs that code)"),
 ):
     """Train the Table IV grid: every weight x every seed, one PPO run each; resumable."""
-    from exocrutch.study import SweepSpec, run_sweep
+    from exocrutch.study import PAPER_SEEDS, PAPER_WEIGHTS, SweepSpec, run_sweep
 
     if jobs is not None and jobs < 1:
         _fail("--jobs must be >= 1")
+    weight_list = list(PAPER_WEIGHTS) if weights is None else _numbers(weights, float, "weights")
+    seed_list = list(PAPER_SEEDS) if seeds is None else _numbers(seeds, int, "seeds")
     try:
-        spec = SweepSpec(str(sweep_dir), _numbers(weights, float, "weights"), _numbers(seeds, int, "seeds"),
-                         preset, env_preset, list(set_), small, trust_config)
+        spec = SweepSpec(str(sweep_dir), weight_list, seed_list, preset, env_preset, list(set_), small, trust_config)
         man = run_sweep(spec, jobs=jobs, ray_address=ray, echo=typer.echo)
     except _study_errors() as e:
         _fail(str(e))
