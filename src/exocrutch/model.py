@@ -135,7 +135,8 @@ class SpringConfig:
 @dataclass(frozen=True)
 class PoseConfig:
     """The default standing pose. The trunk leans forward by the paper's orientation target (0.35 rad, §II-E
-    eq. 9), the hips flex by the same amount so the legs stay vertical and the feet flat (eq. 10–12)."""
+    eq. 9; ``EnvConfig.orientation_target`` takes its default from here), the hips flex by the same amount so the
+    legs stay vertical and the feet flat (eq. 10–12)."""
 
     trunk_pitch: float = 0.35
     knee_flexion: float = 0.05

@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
+from exocrutch.model import PoseConfig
+
 
 class EnvConfigError(ValueError):
     """A bad environment configuration value, named in one line with what is allowed."""
@@ -66,7 +68,8 @@ class EnvConfig:
     #: optional trunk-pitch band [rad] that also counts as fallen (None: only the height band, as the paper)
     healthy_pitch_range: tuple[float, float] | None = None
     # --- eq. 9 r_orientation
-    orientation_target: float = 0.35  # rad of forward trunk lean
+    #: rad of forward trunk lean: the paper's 0.35, defined once as the lean of the model's standing pose
+    orientation_target: float = PoseConfig.trunk_pitch
     # --- eq. 15 r_crutch_reaction_force
     crutch_force_exponent: int = 2  # §III squares the displacements; eq. 15 as printed is linear (1)
     # --- eq. 17 r_ensure_crutch_contact
