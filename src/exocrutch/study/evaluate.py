@@ -32,7 +32,7 @@ from exocrutch import EPISODE_STEPS, EVALUATION_CRUTCH_WEIGHT
 from exocrutch.envs.config import EnvConfig
 from exocrutch.envs.rewards import r_crutch_reaction_force
 
-from .gaitanalysis import GaitCriteria, analyse, summarise
+from .gaitanalysis import GaitCriteria, analyse, mean_or_nan, summarise
 
 EVAL_SEED_BASE = 10_000  # evaluation episode i is reset with seed EVAL_SEED_BASE + i
 
@@ -132,7 +132,7 @@ def crutch_cost(d_right, d_left, weight: float = EVALUATION_CRUTCH_WEIGHT) -> fl
     with §III's squares, negated; d = crutch-tip spring compression [m] (an extended spring -- tip in the air --
     is no force and counts as 0)."""
     cost = -r_crutch_reaction_force(np.asarray(d_right, np.float64), np.asarray(d_left, np.float64), exponent=2)
-    return _mean(weight * cost)
+    return mean_or_nan(weight * cost)
 
 
 def crutch_contact_rate(d_right, d_left, threshold: float = EnvConfig.crutch_contact_threshold) -> float:
@@ -143,7 +143,7 @@ def crutch_contact_rate(d_right, d_left, threshold: float = EnvConfig.crutch_con
 
 def mape(values, target: float) -> float:
     """Mean absolute percentage error ``100·mean(|x − target|)/|target|``."""
-    return _mean(np.abs(np.asarray(values, np.float64) - target)) * 100.0 / abs(target)
+    return mean_or_nan(np.abs(np.asarray(values, np.float64) - target)) * 100.0 / abs(target)
 
 
 def velocity_mape(x_velocity, target: float) -> float:
@@ -158,7 +158,7 @@ def orientation_mape(trunk_pitch, target: float) -> float:
 
 def lateral_displacement(y_position) -> float:
     """Mean absolute lateral displacement ``mean(|p_y|)`` [m]."""
-    return _mean(np.abs(np.asarray(y_position, np.float64)))
+    return mean_or_nan(np.abs(np.asarray(y_position, np.float64)))
 
 
 # =============================================================================================
@@ -191,22 +191,22 @@ def episode_metrics(tr: Trajectory, weight: float = EVALUATION_CRUTCH_WEIGHT) ->
         "orientation_mape": orientation_mape(tr.trunk_pitch, tr.orientation_target),
         "lateral_displacement": lateral_displacement(tr.y_position),
         # loads
-        "crutch_force_mean": _mean(crutch),
+        "crutch_force_mean": mean_or_nan(crutch),
         "crutch_force_peak": _max(crutch),
-        "crutch_force_mean_bw": 100.0 * _mean(crutch) / bw,
+        "crutch_force_mean_bw": 100.0 * mean_or_nan(crutch) / bw,
         "crutch_force_peak_bw": 100.0 * _max(crutch) / bw,
-        "crutch_force_mean_r": _mean(tr.crutch_force_r),
-        "crutch_force_mean_l": _mean(tr.crutch_force_l),
-        "foot_force_mean": _mean(feet),
+        "crutch_force_mean_r": mean_or_nan(tr.crutch_force_r),
+        "crutch_force_mean_l": mean_or_nan(tr.crutch_force_l),
+        "foot_force_mean": mean_or_nan(feet),
         "foot_force_peak": _max(feet),
-        "foot_force_mean_bw": 100.0 * _mean(feet) / bw,
+        "foot_force_mean_bw": 100.0 * mean_or_nan(feet) / bw,
         "crutch_contact_rate": crutch_contact_rate(tr.crutch_displacement_r, tr.crutch_displacement_l),
         # locomotion
         "steps": float(tr.steps),
         "duration": tr.duration,
         "fell": float(bool(tr.terminated)),
         "distance": distance,
-        "mean_velocity": _mean(tr.x_velocity),
+        "mean_velocity": mean_or_nan(tr.x_velocity),
         "mechanical_work": mechanical_work(tr.torque, tr.joint_velocity, tr.dt),
         "cost_of_transport": cost_of_transport(tr.torque, tr.joint_velocity, tr.dt, bw, distance),
     }
@@ -229,11 +229,6 @@ def aggregate(per_episode: Sequence[dict[str, Any]]) -> dict[str, float]:
         out[name] = _nanmean(vals)
     out["episodes"] = float(len(per_episode))
     return out
-
-
-def _mean(x) -> float:
-    x = np.asarray(x, np.float64)
-    return float(x.mean()) if x.size else float("nan")
 
 
 def _max(x) -> float:

@@ -308,16 +308,16 @@ def crutch_metrics(tr, crutch: str, phase: np.ndarray, touchdowns: np.ndarray, l
     p = f"{crutch}_"
     return {
         p + "touchdowns": float(len(touchdowns)),
-        p + "touchdowns_per_stride": _mean(per_stride),
-        p + "landing_share": _mean(landed),
-        p + "ahead_of_pelvis": _mean(ahead),
-        p + "ahead_of_feet": _mean(tip[touchdowns, 0] - feet_mid[touchdowns]),
+        p + "touchdowns_per_stride": mean_or_nan(per_stride),
+        p + "landing_share": mean_or_nan(landed),
+        p + "ahead_of_pelvis": mean_or_nan(ahead),
+        p + "ahead_of_feet": mean_or_nan(tip[touchdowns, 0] - feet_mid[touchdowns]),
         p + "max_lift": float(np.max(tip[:, 2])) if len(tip) else float("nan"),
         p + "loaded_share": float(phase.mean()) if phase.size else float("nan"),
-        p + "placement_peak_load": _mean(peaks),
-        p + "placement_peak_load_bw": 100.0 * _mean(peaks) / bw,
-        p + "placement_mean_load": _mean(means),
-        p + "placement_mean_load_bw": 100.0 * _mean(means) / bw,
+        p + "placement_peak_load": mean_or_nan(peaks),
+        p + "placement_peak_load_bw": 100.0 * mean_or_nan(peaks) / bw,
+        p + "placement_mean_load": mean_or_nan(means),
+        p + "placement_mean_load_bw": 100.0 * mean_or_nan(means) / bw,
     }
 
 
@@ -445,7 +445,7 @@ def cycle_angles(tr, ga: GaitAnalysis, side: str, points: int = 101) -> dict[str
     out: dict[str, Any] = {"cycle": np.linspace(0.0, 100.0, points), "cycles": max(0, len(td) - 1)}
     toe_off = [100.0 * (lo[(lo > a) & (lo < b)][0] - a) / (b - a)
                for a, b in zip(td[:-1], td[1:]) if np.any((lo > a) & (lo < b))]
-    out["toe_off"] = _mean(toe_off)
+    out["toe_off"] = mean_or_nan(toe_off)
     for joint, sign in CLINICAL_SIGN.items():
         angle = sign * np.degrees(tr.joint_angle[:, list(JOINTS).index(f"{joint}_{side}")])
         curves = np.array([np.interp(np.linspace(a, b, points), steps, angle) for a, b in zip(td[:-1], td[1:])])
@@ -453,7 +453,8 @@ def cycle_angles(tr, ga: GaitAnalysis, side: str, points: int = 101) -> dict[str
     return out
 
 
-def _mean(x) -> float:
+def mean_or_nan(x) -> float:
+    """The mean of ``x`` as a float; NaN when ``x`` is empty (no step, no touchdown: undefined, not 0)."""
     x = np.asarray(x, np.float64)
     return float(x.mean()) if x.size else float("nan")
 
