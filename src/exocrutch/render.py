@@ -6,6 +6,9 @@ alone): see ``exocrutch.glbackend``.
 Offscreen frames come from Gymnasium's ``OffScreenViewer`` (the renderer of its MuJoCo environments: overlays,
 markers, RGB and depth), with only its backend choice replaced: its own fallback takes ``glfw`` on a machine
 without a display, where GLFW's context creation does not fail but every frame does.
+
+Not Gymnasium's ``MujocoRenderer`` itself: it builds the plain ``OffScreenViewer`` (that backend fallback) and, for
+``"human"``, its own GLFW ``WindowViewer``, where this opens MuJoCo's full viewer (``mujoco.viewer``).
 """
 
 from __future__ import annotations
