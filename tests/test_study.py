@@ -333,7 +333,7 @@ def test_select_picks_the_checkpoint_that_passes_and_times_it(gait_run, monkeypa
     from exocrutch.ppo.files import CHECKPOINT_FORMAT, load_tree
     from exocrutch.study import selection as SEL
 
-    real = SEL.G.analyse
+    real = SEL.analyse
     walks_at = {2}  # pretend only iteration 2's policy walks: the rule must find it, not the last one
 
     def analyse(tr, criteria):
@@ -348,7 +348,7 @@ def test_select_picks_the_checkpoint_that_passes_and_times_it(gait_run, monkeypa
         it[0] = int(path.stem.split("_")[1])
         return orig_check(path, env, seeds, max_steps, criteria)
 
-    monkeypatch.setattr(SEL.G, "analyse", analyse)
+    monkeypatch.setattr(SEL, "analyse", analyse)
     monkeypatch.setattr(SEL, "check_checkpoint", check)
     sel = SEL.select_policy(gait_run, episodes=2, max_steps=60, progress=False)
     assert [c["iteration"] for c in sel["checks"]] == [1, 2, 3]

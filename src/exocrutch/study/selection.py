@@ -22,7 +22,7 @@ from typing import Any, Iterable
 import numpy as np
 
 from exocrutch import EPISODE_STEPS
-from exocrutch.study import gaitanalysis as G
+from exocrutch.study.gaitanalysis import GaitCriteria, analyse
 from exocrutch.study.evaluate import EvaluationError, make_eval_env, rollout
 
 VALIDATION_SEED_BASE = 20_000  # validation episode i is reset with seed VALIDATION_SEED_BASE + i
@@ -35,7 +35,7 @@ CHECK_COLUMNS = ("iteration", "env_steps", "time_s", "passed", "episodes", "marg
                  "swing_clearance_cm", "foot_slip_cm_per_step", "cadence", "failed")
 
 
-def margin(metrics: dict, c: G.GaitCriteria) -> float:
+def margin(metrics: dict, c: GaitCriteria) -> float:
     """How far one episode is inside the verdict's numeric thresholds, as the smallest relative slack of step
     length, cadence, swing clearance and foot slip (0: on a threshold, < 0: outside); reported in
     gait_checks.csv, not used by :data:`RULE` (as a tie-break it chose worse policies on seed 1, docs/paper.md)."""
@@ -55,7 +55,7 @@ def training_times(run_dir: Path) -> dict[int, float]:
         return {int(r["iteration"]): float(r["time_s"]) for r in csv.DictReader(f) if r.get("time_s")}
 
 
-def check_checkpoint(path: Path, env, seeds: list[int], max_steps: int, criteria: G.GaitCriteria) -> dict:
+def check_checkpoint(path: Path, env, seeds: list[int], max_steps: int, criteria: GaitCriteria) -> dict:
     """The gait verdict of one checkpoint's deterministic policy on the validation episodes ``seeds``."""
     from exocrutch.ppo import checkpoint_policy
 
@@ -64,7 +64,7 @@ def check_checkpoint(path: Path, env, seeds: list[int], max_steps: int, criteria
         policy = checkpoint_policy(path, space.low, space.high)
     except Exception as e:  # noqa: BLE001 - CheckpointError and friends: one line
         raise EvaluationError(str(e)) from None
-    results = [G.analyse(rollout(policy, env, s, max_steps)[0], criteria) for s in seeds]
+    results = [analyse(rollout(policy, env, s, max_steps)[0], criteria) for s in seeds]
     failed = sorted({k for r in results for k in r.failed})
     mean = lambda key: float(sum(r.metrics[key] for r in results) / len(results))  # noqa: E731
     return {"iteration": policy.meta["iteration"], "env_steps": policy.meta["env_steps"],
@@ -76,7 +76,7 @@ def check_checkpoint(path: Path, env, seeds: list[int], max_steps: int, criteria
 
 
 def select_policy(run_dir: str | Path, episodes: int = VALIDATION_EPISODES, seeds: Iterable[int] | None = None,
-                  max_steps: int = EPISODE_STEPS, criteria: G.GaitCriteria | None = None,
+                  max_steps: int = EPISODE_STEPS, criteria: GaitCriteria | None = None,
                   progress: bool = True) -> dict[str, Any]:
     """Check every kept checkpoint of ``run_dir`` (:func:`check_checkpoint`), write the chosen one's policy
     as ``policy.pt`` (:data:`RULE`), ``gait_checks.csv`` and ``selection.json``; returns the selection."""
@@ -87,7 +87,7 @@ def select_policy(run_dir: str | Path, episodes: int = VALIDATION_EPISODES, seed
     if not paths:
         raise EvaluationError(f"{run_dir}: no checkpoints to choose from (checkpoints/ckpt_*.pt)")
     seed_list = [int(s) for s in seeds] if seeds else [VALIDATION_SEED_BASE + i for i in range(episodes)]
-    criteria = criteria or G.GaitCriteria()
+    criteria = criteria or GaitCriteria()
     times = training_times(run_dir)
     env = make_eval_env(run_dir, max_steps)
     try:
