@@ -195,8 +195,8 @@ def save_figure(plt, fig, out) -> Path:
 
 
 #: (evaluation metric, axis label) of the weight trade-off figure, then the verdict rate
-TRADEOFF_METRICS = (("crutch_cost", "crutch cost (Table V, w = 4e4)"), ("velocity_mape", "velocity MAPE (%)"),
-                    ("orientation_mape", "orientation MAPE (%)"))
+TRADEOFF_METRICS = (("crutch_cost", f"crutch cost (Table V, {label(EVALUATION_CRUTCH_WEIGHT)})"),
+                    ("velocity_mape", "velocity MAPE (%)"), ("orientation_mape", "orientation MAPE (%)"))
 
 
 def evaluations_by_weight(sweep_dir, weights: list[float] | None = None) -> dict[float, list[dict]]:
