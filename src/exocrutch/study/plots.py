@@ -121,7 +121,7 @@ def plot_returns(sweep_dir: str | Path, out: str | Path, window: int = PAPER_WIN
         x, m, s = seed_band(curves, window)
         ax.plot(x, m, color="C0", lw=1.5, label=f"mean of {len(runs)} seed(s)")
         ax.fill_between(x, m - s, m + s, color="C0", alpha=0.25, lw=0, label="± std")
-        ax.axhline(SUCCESS_RETURN, color="0.4", ls="--", lw=0.8, label="2000 (§III)")
+        ax.axhline(SUCCESS_RETURN, color="0.4", ls="--", lw=0.8, label=f"{SUCCESS_RETURN:g} (§III)")
         win = max(1, min(window, len(x)))
         ax.set_title(f"{label(w)}  (moving average, window {win})", fontsize=10)
         ax.set_ylabel(RETURN_LABEL)
