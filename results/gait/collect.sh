@@ -8,7 +8,7 @@
 #   exocrutch train --preset gait --w-crutch W --seed S --run-dir runs/gait/wW-sS --set progress_bar=false
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-S=${1:-runs/gait}
+S=${1:-runs/v7}
 OUT=results/gait
 x=.venv/bin/exocrutch
 for r in "$S"/w*-s*; do  # a run stopped with Ctrl-C: its policy at the last checkpoint
@@ -32,7 +32,7 @@ for r in "$S"/w*-s*; do [ -f "$r/selection.json" ] || $x select "$r"; done
 $x evaluate "$S"/w*-s*
 $x table "$S" --no-evaluate
 $x plot "$S"
-R=${RENDER_RUN:-w40000-s0}  # Fig. 5: the paper's agent 1 (w = 4e4)
+R=${RENDER_RUN:-w0-s0}  # Fig. 5: a policy that walks (the verdict)
 $x render "$S/$R" --out "$S"
 $x report "$S" --no-evaluate --no-render
 cp "$S"/table.md "$S"/table.csv "$S"/gait.csv "$S"/*.png "$S"/episode.mp4 "$S"/report.html "$OUT"/
