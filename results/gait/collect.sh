@@ -11,7 +11,8 @@ cd "$(dirname "$0")/../.."
 S=${1:-runs/v7}
 OUT=results/gait
 x=.venv/bin/exocrutch
-for r in "$S"/w*-s*; do  # a run stopped with Ctrl-C: its policy at the last checkpoint
+RUNS=(); for r in "$S"/w*-s*; do [ -d "$r" ] && RUNS+=("$r"); done  # run folders (not their logs)
+for r in "${RUNS[@]}"; do  # a run stopped with Ctrl-C: its policy at the last checkpoint
   [ -f "$r/policy.pt" ] && continue
   last=$(ls "$r"/checkpoints/ckpt_*.pt | tail -1 | sed 's/.*ckpt_0*\([0-9]*\)\.pt/\1/')
   $x train --resume "$r" --set total_iterations="$last"
@@ -27,16 +28,16 @@ for d in sorted(Path(sys.argv[1]).glob("w*-s*")):
                      "history": [], "status": "done"})
 (Path(sys.argv[1]) / "sweep.json").write_text(json.dumps({"runs": runs}, indent=2))
 PY
-for r in "$S"/w*-s*; do mkdir -p "$S/runs"; ln -sfn "../$(basename "$r")" "$S/runs/$(basename "$r")"; done
-for r in "$S"/w*-s*; do [ -f "$r/selection.json" ] || $x select "$r"; done
-$x evaluate "$S"/w*-s*
+for r in "${RUNS[@]}"; do mkdir -p "$S/runs"; ln -sfn "../$(basename "$r")" "$S/runs/$(basename "$r")"; done
+for r in "${RUNS[@]}"; do [ -f "$r/selection.json" ] || $x select "$r"; done
+$x evaluate "${RUNS[@]}"
 $x table "$S" --no-evaluate
 $x plot "$S"
 R=${RENDER_RUN:-w0-s0}  # Fig. 5: a policy that walks (the verdict)
 $x render "$S/$R" --out "$S"
 $x report "$S" --no-evaluate --no-render
 cp "$S"/table.md "$S"/table.csv "$S"/gait.csv "$S"/*.png "$S"/episode.mp4 "$S"/report.html "$OUT"/
-for r in "$S"/w*-s*; do
+for r in "${RUNS[@]}"; do
   n=$(basename "$r"); mkdir -p "$OUT/runs/$n/checkpoints"
   $x export "$r" --onnx "$OUT/runs/$n/policy.onnx"
   cp "$r"/config.yaml "$r"/meta.json "$r"/progress.csv "$r"/evaluation.json "$r"/policy.pt "$r"/selection.json \

@@ -230,7 +230,8 @@ def plot_tradeoff(sweep_dir: str | Path, out: str | Path, weights: list[float] |
         ax.legend(fontsize=8)
     rate = [100.0 * np.mean([bool(e["gait"]["crutch_gait"]) for e in evs]) for evs in groups.values()]
     n = [len(evs) for evs in groups.values()]
-    axes[-1].bar(ws, rate, width=0.6 * (np.min(np.diff(ws)) if len(ws) > 1 else 1.0), color="C2")
+    span = float(ws[-1] - ws[0]) if len(ws) > 1 else 1.0
+    axes[-1].bar(ws, rate, width=0.6 * min(float(np.min(np.diff(ws))) if len(ws) > 1 else 1.0, span / 4), color="C2")
     for w, r, k in zip(ws, rate, n):
         axes[-1].annotate(f"n={k}", (w, r), ha="center", va="bottom", fontsize=8)
     axes[-1].set_ylim(0, 110)
