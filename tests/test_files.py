@@ -86,6 +86,24 @@ def test_files_are_safetensors_with_json(run):
         load_policy(run / "checkpoints" / "ckpt_00000004.pt")
 
 
+def test_a_header_length_ending_in_0x80_is_not_taken_for_a_pickle(tmp_path):
+    """A safetensors file starts with its header's length: 0x..80 starts with the pickle opcode 0x80 (a
+    training checkpoint of the gait preset was refused as 'old pickle' once)."""
+    from exocrutch.ppo.files import save_tree
+
+    for pad in range(256):
+        path = save_tree(tmp_path / "f.pt", POLICY_FORMAT, {"x": np.arange(3.0), "note": "a" * pad})
+        if path.read_bytes()[0] == 0x80:
+            break
+    else:
+        pytest.fail("no padding gave a header length ending in 0x80")
+    back = load_tree(path, POLICY_FORMAT)
+    np.testing.assert_array_equal(back["x"], np.arange(3.0))
+    assert back["note"] == "a" * pad
+    assert CliRunner().invoke(app, ["convert", str(path)]).exit_code == 0  # already safe: left as it is
+    assert path.read_bytes()[0] == 0x80 and load_tree(path, POLICY_FORMAT)["note"] == "a" * pad
+
+
 # ----------------------------------------------------------------------------------------------
 # malicious pickles: nothing runs, one line, exit 2
 # ----------------------------------------------------------------------------------------------

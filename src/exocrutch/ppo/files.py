@@ -30,6 +30,16 @@ _TENSOR = "__tensor__"  # JSON placeholder {"__tensor__": name} for an array sto
 PICKLE_MAGIC = (b"PK\x03\x04", b"\x80")
 
 
+def is_pickle(head: bytes) -> bool:
+    """Whether a file's first 9 bytes are torch.save's (zip or raw pickle), not safetensors'. A safetensors
+    file starts with its JSON header's length (8 bytes, little-endian) and then ``{``; a header 0x..80 bytes long
+    also starts with 0x80, so the pickle opcode alone is not enough: it must be followed by a protocol number
+    (2-5) and the ``{`` must be missing."""
+    if head.startswith(PICKLE_MAGIC[0]):
+        return True
+    return head[:1] == b"\x80" and head[1:2] in (b"\x02", b"\x03", b"\x04", b"\x05") and head[8:9] != b"{"
+
+
 def atomic_write(path: str | Path, data: bytes | str) -> Path:
     """Write ``data`` to ``path`` through a temporary file and ``os.replace``: a crash leaves the old file or the
     new one, never half of one."""
@@ -74,8 +84,8 @@ def load_tree(path: str | Path, kind: str) -> dict[str, Any]:
     if not path.is_file():
         raise CheckpointError(f"file not found: {path}")
     with path.open("rb") as f:
-        head = f.read(8)
-    if head.startswith(PICKLE_MAGIC):
+        head = f.read(9)
+    if is_pickle(head):
         raise CheckpointError(f"{path} is in the old pickle-based format, which can run code when loaded: not "
                               f"loaded; if you trust where it came from, convert it once: exocrutch convert {path}")
     try:

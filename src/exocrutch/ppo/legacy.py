@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from .config import CheckpointError
-from .files import CHECKPOINT_FORMAT, PICKLE_MAGIC, POLICY_FORMAT, load_tree, save_tree
+from .files import CHECKPOINT_FORMAT, POLICY_FORMAT, is_pickle, load_tree, save_tree
 from .policy import POLICY_FILE, Policy, load_policy
 
 #: numpy's array and scalar reconstruction and its numeric dtypes (what version-1 files hold besides tensors and plain
@@ -67,7 +67,7 @@ def convert_file(path: str | Path) -> bool:
     if not path.is_file():
         raise CheckpointError(f"file not found: {path}")
     with path.open("rb") as f:
-        if not f.read(8).startswith(PICKLE_MAGIC):
+        if not is_pickle(f.read(9)):
             return False
     d = read_v1(path)
     try:
