@@ -69,19 +69,22 @@ class GaitReference:
         return (1 - w) * table[i0] + w * table[(i0 + 1) % k]
 
 
-def in_stance(phase) -> np.ndarray:
-    """(N, 4) bool: which of ``SUPPORTS`` the reference has on the ground at ``phase``."""
+def _since_swing_start(phase) -> np.ndarray:
+    """(N, 4): each support's phase since its swing began, in cycles (``SUPPORTS`` order)."""
     p = np.asarray(phase, np.float64)[:, None] % 1.0
     start = np.array([SWING_START[s] for s in SUPPORTS])[None, :]
-    return ((p - start) % 1.0) >= SWING_SHARE
+    return (p - start) % 1.0
+
+
+def in_stance(phase) -> np.ndarray:
+    """(N, 4) bool: which of ``SUPPORTS`` the reference has on the ground at ``phase``."""
+    return _since_swing_start(phase) >= SWING_SHARE
 
 
 def swing_lift(phase) -> np.ndarray:
     """(N, 4): each support's lift in the reference at ``phase`` as a share of its peak lift (``SUPPORTS``
     order): sin²(π τ) at τ ∈ [0, 1) through its swing, 0 in stance."""
-    p = np.asarray(phase, np.float64)[:, None] % 1.0
-    start = np.array([SWING_START[s] for s in SUPPORTS])[None, :]
-    tau = ((p - start) % 1.0) / SWING_SHARE
+    tau = _since_swing_start(phase) / SWING_SHARE
     return np.where(tau < 1.0, np.sin(np.pi * np.minimum(tau, 1.0)) ** 2, 0.0)
 
 

@@ -68,40 +68,37 @@ class Policy:
         return save_tree(path, POLICY_FORMAT, self.to_dict())
 
 
+def _policy_from_tree(path: Path, d: dict, entries) -> Policy:
+    """A Policy from a loaded file ``d``: ``entries(d)`` -> (params, obs_norm, action_low, action_high, meta);
+    a missing or malformed entry is a one-line CheckpointError naming ``path``."""
+    try:
+        spec = NetSpec.from_dict(d["net_spec"])
+        params, obs_norm, low, high, meta = entries(d)
+        params = np.asarray(params)
+        if params.shape != (spec.num_params,):
+            raise CheckpointError(f"{path}: parameter shape {params.shape} does not match its network spec "
+                                  f"({spec.num_params},)")
+        return Policy(spec, params, obs_norm, low, high, meta)
+    except CheckpointError:
+        raise
+    except (KeyError, TypeError, ValueError, AttributeError) as e:
+        raise CheckpointError(f"{path} is missing or has a malformed entry ({type(e).__name__}: {e})") from None
+
+
 def load_policy(path: str | Path) -> Policy:
     """Load ``policy.pt`` (or a run folder containing one); a one-line CheckpointError if it cannot be."""
     path = Path(path)
     if path.is_dir():
         path = path / POLICY_FILE
-    d = load_tree(path, POLICY_FORMAT)
-    try:
-        spec = NetSpec.from_dict(d["net_spec"])
-        params = np.asarray(d["params"])
-        if params.shape != (spec.num_params,):
-            raise CheckpointError(f"{path}: parameter shape {params.shape} does not match its network spec "
-                                  f"({spec.num_params},)")
-        return Policy(spec, params, d["obs_norm"], d["action_low"], d["action_high"], d.get("meta"))
-    except CheckpointError:
-        raise
-    except (KeyError, TypeError, ValueError, AttributeError) as e:
-        raise CheckpointError(f"{path} is missing or has a malformed entry ({type(e).__name__}: {e})") from None
+    return _policy_from_tree(path, load_tree(path, POLICY_FORMAT), lambda d: (
+        d["params"], d["obs_norm"], d["action_low"], d["action_high"], d.get("meta")))
 
 
 def checkpoint_policy(path: str | Path, action_low: np.ndarray, action_high: np.ndarray) -> Policy:
     """The policy of a training checkpoint (``checkpoints/ckpt_*.pt``): what ``policy.pt`` would hold had
     training stopped there. The checkpoint does not store the action bounds: pass the env's action space's."""
     path = Path(path)
-    d = load_tree(path, CHECKPOINT_FORMAT)
-    try:
-        spec = NetSpec.from_dict(d["net_spec"])
-        params = np.asarray(d["learner"]["params"])
-        if params.shape != (spec.num_params,):
-            raise CheckpointError(f"{path}: parameter shape {params.shape} does not match its network spec "
-                                  f"({spec.num_params},)")
-        meta = {"env_id": d["config"].get("env_id"), "iteration": int(d["iteration"]),
-                "env_steps": int(d["env_steps"]), "config": d["config"]}
-        return Policy(spec, params, d["learner"]["obs_norm"], action_low, action_high, meta)
-    except CheckpointError:
-        raise
-    except (KeyError, TypeError, ValueError, AttributeError) as e:
-        raise CheckpointError(f"{path} is missing or has a malformed entry ({type(e).__name__}: {e})") from None
+    return _policy_from_tree(path, load_tree(path, CHECKPOINT_FORMAT), lambda d: (
+        d["learner"]["params"], d["learner"]["obs_norm"], action_low, action_high,
+        {"env_id": d["config"].get("env_id"), "iteration": int(d["iteration"]), "env_steps": int(d["env_steps"]),
+         "config": d["config"]}))

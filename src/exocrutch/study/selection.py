@@ -48,11 +48,12 @@ def margin(metrics: dict, c: GaitCriteria) -> float:
 
 def training_times(run_dir: Path) -> dict[int, float]:
     """iteration -> training wall time (s) from the run's progress.csv (empty when it has none)."""
-    path = Path(run_dir) / "progress.csv"
-    if not path.is_file():
+    from .plots import read_progress
+
+    prog = read_progress(run_dir)
+    if "iteration" not in prog or "time_s" not in prog:
         return {}
-    with path.open(newline="") as f:
-        return {int(r["iteration"]): float(r["time_s"]) for r in csv.DictReader(f) if r.get("time_s")}
+    return {int(i): float(t) for i, t in zip(prog["iteration"], prog["time_s"])}
 
 
 def check_checkpoint(path: Path, env, seeds: list[int], max_steps: int, criteria: GaitCriteria) -> dict:
