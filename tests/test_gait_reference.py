@@ -82,7 +82,7 @@ def test_gait_env_observes_the_clock_and_starts_on_the_reference():
     _, reward, _, _, info = env.step(np.zeros(env.action_space.shape))
     assert info["phase"] == pytest.approx((phases[-1] + env.sim.dt / env.sim.ref.period) % 1.0)
     assert reward == pytest.approx(sum(info[f"reward_{t}"] for t in TERMS))
-    assert 0 < info["reward_imitation"] <= 5.0 and 0 <= info["reward_support"] <= 3.0
+    assert 0 < info["reward_imitation"] <= 5.0 and 0 <= info["reward_support"] <= 8.0
     assert 0 < info["reward_end_effector"] <= 5.0
 
 

@@ -1,14 +1,14 @@
 #!/usr/bin/env bash
-# The `gait` preset's runs (baseline and the paper's agent 1, w = 4e4, seeds 0-2): finish each run at its last
-# checkpoint, choose its policy by the gait verdict on 3 validation episodes (exocrutch select, reset seeds
-# 20000-20002), evaluate it on 5 other episodes (Table V metrics and the gait analysis, seeds 10000-10004), make
+# The `gait` preset's runs (every weight and seed found in RUNS_DIR): finish each run at its last
+# checkpoint, choose its policy by the gait verdict on 5 validation episodes (exocrutch select, reset seeds
+# 20000-20004), evaluate it on 5 other episodes (Table V metrics and the gait analysis, seeds 10000-10004), make
 # Table V, Fig. 4, the gait pictures (annotated strip, video, footfall diagram, gait-cycle angles) and the HTML
 # report, export each policy to ONNX and copy the small artifacts here. Usage: bash results/gait/collect.sh [RUNS_DIR]
 # The runs were trained with (results/gait/COMMANDS.md):
 #   exocrutch train --preset gait --w-crutch W --seed S --run-dir runs/gait/wW-sS --set progress_bar=false
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-S=${1:-runs/v7}
+S=${1:-runs/v9}
 OUT=results/gait
 x=.venv/bin/exocrutch
 RUNS=(); for r in "$S"/w*-s*; do [ -d "$r" ] && RUNS+=("$r"); done  # run folders (not their logs)

@@ -15,7 +15,7 @@ ent_coef_decay: 0.99
 gae_lambda: 0.95
 gamma: 0.99
 learning_rate: 0.0003
-anneal_lr: false
+anneal_lr: true             # v9: linear decay to 0 over the 500 iterations; v7 drifted late (docs/paper.md)
 adam_eps: 1.0e-05
 vf_coef: 0.5
 clip_vloss: false

@@ -192,6 +192,6 @@ PRESETS: dict[str, dict] = {
     "gait": {"c_walk": 100.0, "action_mode": "pd", "healthy_pitch_range": (-0.3, 1.2), "reference": "four_point",
              "pd_action_scale": 0.3, "pd_leg_action_scale": 0.1, "pd_leg_stiffness": 1000.0, "pd_leg_damping": 50.0, "pd_arm_stiffness": 300.0,
              "pd_arm_damping": 10.0, "crutch_tip_lateral": 0.15,
-             "scales": {"walk": 5.0, "imitation": 5.0, "end_effector": 5.0, "support": 3.0, "foot_slip": 30.0,
-                        "swing_clearance": 100.0}},
+             "scales": {"walk": 5.0, "imitation": 5.0, "end_effector": 5.0, "support": 8.0, "foot_slip": 30.0,
+                        "swing_clearance": 300.0}},  # v10 (docs/paper.md, "How the preset got here")
 }
