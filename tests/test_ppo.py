@@ -209,6 +209,25 @@ np.save({str(tmp_path / "out.npy")!r}, p.data.numpy())
     torch.testing.assert_close(torch.from_numpy(np.load(tmp_path / "out.npy")), p_ref.data, rtol=1e-10, atol=1e-12)
 
 
+@pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
+def test_two_thread_update_is_bit_identical(dtype):
+    """threads=2 (the actor's and the critic's half in two threads) gives the one-thread result bit for bit."""
+    spec, flat, data, perms = update_problem(dtype, n=300)  # 5 minibatches per epoch, the last of 44
+    c = LossCoefs(0.2, 1e-2, 0.5, True, True, 0.2)
+    out = []
+    for threads in (1, 2):
+        p = torch.nn.Parameter(flat.clone())
+        opt = torch.optim.Adam([p], lr=1e-2, eps=1e-5, fused=True)
+        stats, n_mb = compiled_update(opt, samples_of(data), perms, 64, c, spec, 0.5, threads=threads)
+        st = opt.state[p]
+        out.append((n_mb, p.data, st["exp_avg"], st["exp_avg_sq"], torch.from_numpy(stats)))
+    assert out[0][0] == out[1][0] == 10
+    assert all(torch.equal(a, b) for a, b in zip(out[0][1:], out[1][1:]))
+    assert not torch.equal(out[1][1], flat)
+    with pytest.raises(ValueError, match="threads=3"):
+        compiled_update(opt, samples_of(data), perms, 64, c, spec, 0.5, threads=3)
+
+
 def test_compiled_tanh_accuracy():
     from exocrutch.ppo.fastupdate import tanh_array
 
@@ -299,6 +318,15 @@ def test_resume_with_longer_total_equals_uninterrupted(ref_run, tmp_path):
     assert len(json.loads((run / "meta.json").read_text())["resumes"]) == 1
 
 
+def test_update_threads_change_nothing_and_may_change_on_resume(ref_run, tmp_path):
+    """update_threads=2 trains the same run; a run may be resumed with another thread count."""
+    run = tmp_path / "run"
+    train(small_cfg(total_iterations=4, update_threads=2), run)
+    train(small_cfg(update_threads=1), run, resume=True)
+    assert rows(run) == rows(ref_run)
+    assert torch.equal(weights(run), weights(ref_run))
+
+
 def test_next_step_autoreset_env(tmp_path):
     """A NEXT_STEP vector env (gymnasium's default) works: reset steps are not training samples."""
     def env_fn(cfg):
@@ -347,6 +375,8 @@ def test_onnx_matches_torch_policy(ref_run, tmp_path):
     ({"num_envs": 0}, ["num_envs", ">= 1"]),
     ({"hidden_sizes": []}, ["hidden_sizes"]),
     ({"minibatch_size": 1000}, ["minibatch_size", "128"]),
+    ({"update_threads": 4}, ["update_threads=4", "allowed: 1, 2"]),
+    ({"update_threads": 2, "update_impl": "autograd"}, ["update_threads=2", "update_impl='fused'"]),
 ])
 def test_bad_values(kw, words):
     with pytest.raises(ConfigError) as e:

@@ -18,6 +18,9 @@ import yaml
 
 
 UPDATE_IMPLS = ("fused", "autograd")
+UPDATE_THREADS = (1, 2)
+#: the env_kwargs key of the batched simulator's thread count (``ExoCrutchVectorEnv(num_threads=...)``)
+SIM_THREADS_KEY = "num_threads"
 #: the vector-env builders a config read from a file may name without --trust-config (issue: opening a colleague's
 #: run folder must not import their code)
 TRUSTED_VEC_ENV_FNS = ("exocrutch.envs.vector:from_ppo_config",)
@@ -80,6 +83,9 @@ class PPOConfig:
     # (ppo/fastupdate.py; one hidden layer, Table III).  "autograd": torch autograd, the reference (any depth).
     update_impl: str = "fused"
     torch_threads: int = 1
+    # threads of the fused update: 2 computes the actor's and the critic's gradient and Adam step side by side
+    # (bit-identical to 1; docs/throughput.md)
+    update_threads: int = 1
     checkpoint_every: int = 100  # iterations; 0 disables checkpoints (and resume)
     keep_checkpoints: int = 3
     tensorboard: bool = True
@@ -89,7 +95,8 @@ class PPOConfig:
     log_episode_means: list = dataclasses.field(default_factory=lambda: ["crutch_load_bw", "x_velocity"])
 
     # fields that may differ between a run and its resumption
-    RESUME_MUTABLE = ("total_iterations", "keep_checkpoints", "tensorboard", "progress_bar", "log_episode_means")
+    RESUME_MUTABLE = ("total_iterations", "keep_checkpoints", "tensorboard", "progress_bar", "log_episode_means",
+                      "update_threads")
 
     def __post_init__(self) -> None:
         self.validate()
@@ -164,6 +171,11 @@ class PPOConfig:
             fail("input_activation", "allowed: 'tanh', 'none'")
         if self.update_impl not in UPDATE_IMPLS:
             fail("update_impl", f"allowed: {', '.join(map(repr, UPDATE_IMPLS))}")
+        if self.update_threads not in UPDATE_THREADS:
+            fail("update_threads", f"allowed: {', '.join(map(str, UPDATE_THREADS))} (the fused update runs the actor "
+                                   "and the critic side by side)")
+        if self.update_threads > 1 and self.update_impl != "fused":
+            fail("update_threads", "more than 1 needs update_impl='fused' (the autograd reference uses torch_threads)")
         if self.update_impl == "fused" and len(self.hidden_sizes) != 1:
             fail("update_impl", f"the compiled update needs one hidden layer, hidden_sizes={self.hidden_sizes} has "
                                 f"{len(self.hidden_sizes)}; use update_impl='autograd'")
@@ -212,6 +224,8 @@ class PPOConfig:
     def resume_diff(self, other: "PPOConfig") -> list[str]:
         """Fields (other than RESUME_MUTABLE) whose values differ."""
         a, b = self.to_dict(), other.to_dict()
+        for d in (a, b):  # the simulator's thread count does not change a trajectory (envs/core.py)
+            d["env_kwargs"] = {k: v for k, v in d["env_kwargs"].items() if k != SIM_THREADS_KEY}
         diff = [k for k in a if k not in self.RESUME_MUTABLE and a[k] != b[k]]
         if self.anneal_lr and a["total_iterations"] != b["total_iterations"]:
             diff.append("total_iterations (anneal_lr schedule depends on it)")

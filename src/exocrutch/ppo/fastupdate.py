@@ -13,6 +13,11 @@ Why: with 64-sample minibatches and a 237-input network every torch op is tiny; 
 forward ``B x D @ D x 2H`` and its weight gradient ``2H x B @ B x D``) go to numpy's OpenBLAS ``sgemm``
 (called by symbol from compiled code, no Python in between), everything else is fused loops.
 
+Threads: the actor and the critic share no parameter, only the global gradient norm of the clip.  With
+``threads=2`` (``PPOConfig.update_threads``) one thread computes the actor's gradient and Adam step and another the
+critic's; once per minibatch they exchange their squared norms (a spin-wait on atomics, then ``sched_yield``).
+One thread runs the same two halves one after the other, so both give the same bits.
+
 Numerics: float32 (the parameter dtype) or float64 (used by the tests for a tight comparison with the
 autograd reference).  tanh in float32 is a rational approximation (Eigen's/XLA's, max rel. error ~3e-7,
 vectorisable); in float64 it is libm's.  fastmath is restricted to re-association/contraction/reciprocal
@@ -28,12 +33,14 @@ from __future__ import annotations
 
 import math
 import os
+from concurrent.futures import ThreadPoolExecutor, wait
 from typing import NamedTuple
 
 import numpy as np
 import torch
 from numba import njit, types
-from numba.extending import overload
+from numba.core import cgutils
+from numba.extending import intrinsic, overload
 
 from .networks import LOG_2PI, LossCoefs, NetSpec, views
 
@@ -218,23 +225,117 @@ class Coefs(NamedTuple):
 
 
 # ------------------------------------------------------------------------------------------------
+# two threads: the actor's and the critic's half of every minibatch step
+# ------------------------------------------------------------------------------------------------
+#: the parts of the update a call computes (bit flags): the two nets share only the global gradient norm
+ACTOR, CRITIC = 1, 2
+BOTH = ACTOR | CRITIC
+#: spin-wait iterations at the norm exchange before each ``sched_yield`` (so that two parts on one busy core
+#: still make progress)
+SPINS_BEFORE_YIELD = 2000
+
+
+def _find_yield():
+    import ctypes.util
+
+    import llvmlite.binding as ll
+
+    try:
+        ll.load_library_permanently(ctypes.util.find_library("c") or "libc.so.6")
+    except RuntimeError:  # pragma: no cover
+        return None
+    return types.ExternalFunction("sched_yield", types.int32()) if ll.address_of_symbol("sched_yield") else None
+
+
+_SCHED_YIELD = _find_yield()
+
+
+def _yield():
+    pass
+
+
+@overload(_yield, inline="always")
+def _yield_ov():
+    fn = _SCHED_YIELD
+    if fn is None:  # pragma: no cover - spin only
+        return lambda: None
+    return lambda: fn()
+
+
+@intrinsic
+def _load_acquire(typingctx, arr, i):
+    """arr[i] (int64, 1-D) read with acquire ordering: what the other thread wrote before its release is seen."""
+    def codegen(context, builder, sig, args):
+        ary = context.make_array(sig.args[0])(context, builder, args[0])
+        ptr = cgutils.get_item_pointer(context, builder, sig.args[0], ary, [args[1]])
+        return builder.load_atomic(ptr, "acquire", 8)
+    return types.int64(arr, i), codegen
+
+
+@intrinsic
+def _store_release(typingctx, arr, i, value):
+    """arr[i] = value (int64, 1-D) with release ordering."""
+    def codegen(context, builder, sig, args):
+        ary = context.make_array(sig.args[0])(context, builder, args[0])
+        ptr = cgutils.get_item_pointer(context, builder, sig.args[0], ary, [args[1]])
+        builder.store_atomic(args[2], ptr, "release", 8)
+        return context.get_dummy_value()
+    return types.void(arr, i, types.int64), codegen
+
+
+class Sync(NamedTuple):
+    """Where two calls running one part each meet once per minibatch step (:func:`new_sync`)."""
+
+    flags: np.ndarray  # int64: [0] steps the actor part posted, [8] the critic's, [16] abort (each on its own line)
+    sq: np.ndarray  # float64 (2, 2): [part, step parity] the part's squared gradient norm
+
+
+def new_sync() -> Sync:
+    return Sync(np.zeros(24, np.int64), np.zeros((2, 2), np.float64))
+
+
+@njit(**_PIECE)
+def _exchange(sync, sq, p, step):
+    """Post this part's squared norm sq[p] for minibatch step ``step`` and wait for the other's (into
+    sq[1 - p]); False if the caller aborted the update instead."""
+    slot = step % 2  # two slots: a part may post step+1 before the other has read step's value
+    sync.sq[p, slot] = sq[p]
+    _store_release(sync.flags, 8 * p, step + 1)
+    spins = 0
+    while _load_acquire(sync.flags, 8 * (1 - p)) < step + 1:
+        if _load_acquire(sync.flags, 16) != 0:
+            return False
+        spins += 1
+        if spins >= SPINS_BEFORE_YIELD:
+            _yield()
+    sq[1 - p] = sync.sq[1 - p, slot]
+    return True
+
+
+# ------------------------------------------------------------------------------------------------
 # the update
 # ------------------------------------------------------------------------------------------------
 @njit(**_JIT)
-def ppo_update(net, grad, adam, samples, perms, c, stats):
+def ppo_update(net, grad, adam, samples, perms, c, stats, blocks, part, sync):
     """All minibatch steps of one iteration, in place on ``net`` (parameters) and ``adam`` (moments).
 
     net, grad: :class:`Net` views of the parameters and of a gradient buffer of the same layout; adam:
     :class:`Adam`; samples: :class:`Samples`; perms (K x n): the sample order of each epoch; c: :class:`Coefs`;
-    stats (5,) float64: sums over minibatches of [pg_loss, v_loss, entropy, approx_kl, clipfrac].  Returns the
-    number of minibatch steps.
+    stats (5,) float64: sums over minibatches of [pg_loss, v_loss, entropy, approx_kl, clipfrac]; blocks
+    (2, R, 2) int64: the [start, end) ranges of the flat vector that are the actor's (0) and the critic's (1).
+
+    ``part``: BOTH, or ACTOR / CRITIC for one of two concurrent calls (threads) that share ``sync``: each
+    computes its net's gradient, they exchange the two squared norms (the clip is global) and each steps Adam on
+    its own parameters.  The arithmetic of every part is the same either way, so the result is bit-identical.
+    Returns the number of minibatch steps (-1: aborted through ``sync``).
     """
     dtype, mb = net.flat.dtype, c.minibatch_size
     H2, D = net.in_W.shape
     A2 = net.actor_W.shape[0]
-    ub, h0, gz = np.empty((mb, D), dtype), np.empty((mb, H2), dtype), np.empty((mb, H2), dtype)
+    ub, h, gz = np.empty((mb, D), dtype), np.empty((mb, H2 // 2), dtype), np.empty((mb, H2 // 2), dtype)
     out, gout = np.empty((mb, A2), dtype), np.empty((mb, A2), dtype)
     v, gv, advb = np.empty(mb, dtype), np.empty(mb, dtype), np.empty(mb, dtype)
+    sq = np.zeros(2)
     K, n = perms.shape
     steps = 0
     for e in range(K):
@@ -243,36 +344,99 @@ def ppo_update(net, grad, adam, samples, perms, c, stats):
             idx = perms[e, s:s + B]
             for b in range(B):  # gather the minibatch
                 ub[b, :] = samples.u[idx[b], :]
-                advb[b] = samples.adv[idx[b]]
-            _forward(net, ub[:B], h0[:B], out[:B], v)
-            if c.norm_adv:
-                _normalize_advantages(advb, B)
-            _loss_and_head_gradients(out, v, advb, idx, samples, c, gout, gv, stats)
-            _backward(net, grad, ub[:B], h0[:B], gz[:B], gout[:B], gv)
-            _clip_and_adam(net.flat, grad.flat, adam, c.max_grad_norm, adam.steps_done + steps + 1)
+            if part & ACTOR:
+                _actor_gradient(net, grad, ub[:B], h[:B], gz[:B], out[:B], gout[:B], advb, idx, samples, c, stats)
+                sq[0] = _sum_squares(grad.flat, blocks[0])
+            if part & CRITIC:
+                _critic_gradient(net, grad, ub[:B], h[:B], gz[:B], v, gv, idx, samples, c, stats)
+                sq[1] = _sum_squares(grad.flat, blocks[1])
+            if part != BOTH and not _exchange(sync, sq, 0 if part == ACTOR else 1, steps):
+                return -1
+            t = adam.steps_done + steps + 1
+            for p in range(2):
+                if part & (ACTOR if p == 0 else CRITIC):
+                    _clip_and_adam(net.flat, grad.flat, adam, blocks[p], sq[0] + sq[1], c.max_grad_norm, t)
             steps += 1
     return steps
 
 
 @njit(**_PIECE)
-def _forward(net, ub, h0, out, v):
-    """Both MLPs on the minibatch ub (B x D): h0 = tanh of both first layers (one product), out = the actor
-    heads (mean | std pre-activation), v = the critic."""
-    B, H2 = h0.shape
-    H, A2 = H2 // 2, out.shape[1]
-    zero = h0.dtype.type(0.0)
-    _gemm(False, True, ub, net.in_W, h0)
+def _actor_gradient(net, grad, ub, h, gz, out, gout, advb, idx, samples, c, stats):
+    """The actor on the minibatch ub (B x D): forward (h = its hidden layer, out = mean | std pre-activation),
+    the clipped surrogate and entropy terms (into stats), and the gradient of its parameters, into grad."""
+    B, H = h.shape
+    A2 = out.shape[1]
+    F = h.dtype.type
+    one, zero = F(1.0), F(0.0)
+    _gemm(False, True, ub, net.in_W[:H], h)
     for b in range(B):
-        for j in range(H2):
-            h0[b, j] = _tanh(h0[b, j] + net.in_b[j])
-    _gemm(False, True, h0[:, :H], net.actor_W, out)
+        for j in range(H):
+            h[b, j] = _tanh(h[b, j] + net.in_b[j])
+    _gemm(False, True, h, net.actor_W, out)
+    for b in range(B):
+        for k in range(A2):
+            out[b, k] += net.actor_b[k]
+        advb[b] = samples.adv[idx[b]]
+    if c.norm_adv:
+        _normalize_advantages(advb, B)
+    _policy_loss(out, advb, idx, samples, c, gout, stats)
+    _gemm(True, False, gout, h, grad.actor_W)  # head weights
+    for k in range(A2):
+        grad.actor_b[k] = zero
+    for b in range(B):
+        for k in range(A2):
+            grad.actor_b[k] += gout[b, k]
+    _gemm(False, False, gout, net.actor_W, gz)  # dL/dh
+    for b in range(B):
+        for j in range(H):
+            hj = h[b, j]
+            gz[b, j] *= one - hj * hj
+    _first_layer_gradient(gz, ub, grad.in_W[:H], grad.in_b[:H])
+
+
+@njit(**_PIECE)
+def _critic_gradient(net, grad, ub, h, gz, v, gv, idx, samples, c, stats):
+    """The critic on the minibatch ub: forward (h its hidden layer, v the value), the value loss (into stats[1])
+    and the gradient of its parameters, into grad."""
+    B, H = h.shape
+    F = h.dtype.type
+    one, zero = F(1.0), F(0.0)
+    _gemm(False, True, ub, net.in_W[H:], h)
+    for b in range(B):
+        for j in range(H):
+            h[b, j] = _tanh(h[b, j] + net.in_b[H + j])
     for b in range(B):
         acc = zero
         for j in range(H):
-            acc += h0[b, H + j] * net.critic_W[j]
+            acc += h[b, j] * net.critic_W[j]
         v[b] = acc + net.critic_b[0]
-        for k in range(A2):
-            out[b, k] += net.actor_b[k]
+    _value_loss(v, idx, samples, c, gv, stats)
+    for j in range(H):
+        grad.critic_W[j] = zero
+    gcb = zero
+    for b in range(B):
+        for j in range(H):
+            grad.critic_W[j] += gv[b] * h[b, j]
+        gcb += gv[b]
+    grad.critic_b[0] = gcb
+    for b in range(B):
+        for j in range(H):
+            hj = h[b, j]
+            gz[b, j] = gv[b] * net.critic_W[j] * (one - hj * hj)  # dL/dh
+    _first_layer_gradient(gz, ub, grad.in_W[H:], grad.in_b[H:])
+
+
+@njit(**_PIECE)
+def _first_layer_gradient(gz, ub, gW, gb):
+    """gW = gz^T ub, gb = column sums of gz (dL/d(pre-activation) gz, B x H)."""
+    B, H = gz.shape
+    zero = gz.dtype.type(0.0)
+    _gemm(True, False, gz, ub, gW)
+    for j in range(H):
+        gb[j] = zero
+    for b in range(B):
+        for j in range(H):
+            gb[j] += gz[b, j]
 
 
 @njit(**_PIECE)
@@ -296,15 +460,14 @@ def _normalize_advantages(advb, B):
 
 
 @njit(**_PIECE)
-def _loss_and_head_gradients(out, v, advb, idx, samples, c, gout, gv, stats):
-    """Clipped-PPO loss terms (eqs. 2-5) per sample, in float64: adds the minibatch means to stats and writes
-    dL/d(actor heads) to gout, dL/dV to gv."""
+def _policy_loss(out, advb, idx, samples, c, gout, stats):
+    """Clipped surrogate and entropy (eqs. 2-4) per sample, in float64: adds the minibatch means to stats[0, 2,
+    3, 4] (pg loss, entropy, approx. KL, clip fraction) and writes dL/d(actor heads) to gout."""
     B, A = idx.shape[0], out.shape[1] // 2
     F = out.dtype.type
-    zero = F(0.0)
     cst = 0.5 * A * LOG_2PI
     lo, hi = 1.0 - c.clip_coef, 1.0 + c.clip_coef
-    pg_sum = vl_sum = ent_sum = kl_sum = cf_sum = 0.0
+    pg_sum = ent_sum = kl_sum = cf_sum = 0.0
     for b in range(B):
         i = idx[b]
         logp = -cst
@@ -335,6 +498,21 @@ def _loss_and_head_gradients(out, v, advb, idx, samples, c, gout, gv, stats):
             gout[b, k] = F(g_logp * z * inv)
             g_std = (g_logp * (z * z - 1.0) - c.ent_coef / B) * inv
             gout[b, A + k] = F(g_std / (1.0 + math.exp(-sp)))  # softplus' = sigmoid
+    stats[0] += pg_sum / B
+    stats[2] += ent_sum / B + 0.5 * A * (1.0 + LOG_2PI)
+    stats[3] += kl_sum / B
+    stats[4] += cf_sum / B
+
+
+@njit(**_PIECE)
+def _value_loss(v, idx, samples, c, gv, stats):
+    """Value loss (eq. 5, optionally clipped) per sample: adds the minibatch mean to stats[1], dL/dV to gv."""
+    B = idx.shape[0]
+    F = v.dtype.type
+    zero = F(0.0)
+    vl_sum = 0.0
+    for b in range(B):
+        i = idx[b]
         ret, v_old = samples.ret[i], samples.v[i]
         err = v[b] - ret
         if c.clip_vloss:
@@ -351,62 +529,47 @@ def _loss_and_head_gradients(out, v, advb, idx, samples, c, gout, gv, stats):
         else:
             vl_sum += 0.5 * err * err
             gv[b] = F(err * (c.vf_coef / B))
-    stats[0] += pg_sum / B
     stats[1] += vl_sum / B
-    stats[2] += ent_sum / B + 0.5 * A * (1.0 + LOG_2PI)
-    stats[3] += kl_sum / B
-    stats[4] += cf_sum / B
 
 
 @njit(**_PIECE)
-def _backward(net, grad, ub, h0, gz, gout, gv):
-    """The gradient of every parameter from dL/d(heads) (gout) and dL/dV (gv), into grad."""
-    B, H2 = h0.shape
-    H, A2 = H2 // 2, gout.shape[1]
-    F = h0.dtype.type
-    one, zero = F(1.0), F(0.0)
-    _gemm(True, False, gout, h0[:, :H], grad.actor_W)  # actor head weights
-    for k in range(A2):
-        grad.actor_b[k] = zero
-    for j in range(H):
-        grad.critic_W[j] = zero
-    gcb = zero
-    for b in range(B):
-        for k in range(A2):
-            grad.actor_b[k] += gout[b, k]
-        for j in range(H):
-            grad.critic_W[j] += gv[b] * h0[b, H + j]
-        gcb += gv[b]
-    grad.critic_b[0] = gcb
-    _gemm(False, False, gout, net.actor_W, gz[:, :H])  # dL/dh (actor)
-    for b in range(B):
-        for j in range(H):
-            gz[b, H + j] = gv[b] * net.critic_W[j]  # dL/dh (critic)
-        for j in range(H2):
-            h = h0[b, j]
-            gz[b, j] *= one - h * h
-    _gemm(True, False, gz, ub, grad.in_W)  # first-layer weights of both nets
-    for j in range(H2):
-        grad.in_b[j] = zero
-    for b in range(B):
-        for j in range(H2):
-            grad.in_b[j] += gz[b, j]
+def _sum_squares(grad, blocks):
+    """Sum of grad[p]**2 (float64) over the [start, end) ranges ``blocks``, in a fixed order."""
+    sq = 0.0
+    for r in range(blocks.shape[0]):
+        sq += _sum_squares_of(grad[blocks[r, 0]:blocks[r, 1]])
+    return sq
+
+
+# (the loops over a range run over views: a loop ``range(start, end)`` with a start read from an array is not
+# vectorised, 4x slower)
+@njit(**_PIECE)
+def _sum_squares_of(g):
+    sq = 0.0
+    for p in range(g.shape[0]):
+        sq += np.float64(g[p]) * np.float64(g[p])
+    return sq
 
 
 @njit(**_PIECE)
-def _clip_and_adam(params, grad, adam, max_grad_norm, t):
-    """Global gradient-norm clip (torch.nn.utils.clip_grad_norm_'s rule), then Adam step t (torch's fused CPU
-    arithmetic), in place on params and adam's moments."""
+def _clip_and_adam(params, grad, adam, blocks, sq, max_grad_norm, t):
+    """Global gradient-norm clip (torch.nn.utils.clip_grad_norm_'s rule; ``sq``: the squared norm of the whole
+    gradient), then Adam step t (torch's fused CPU arithmetic), in place on the ranges ``blocks`` of params and
+    adam's moments."""
     F = params.dtype.type
     coef = F(1.0)
     if max_grad_norm > 0:
-        sq = 0.0
-        for p in range(params.shape[0]):
-            sq += np.float64(grad[p]) * np.float64(grad[p])
         clip = max_grad_norm / (math.sqrt(sq) + 1e-6)
         if clip < 1.0:
             coef = F(clip)
-    exp_avg, exp_avg_sq = adam.exp_avg, adam.exp_avg_sq
+    for r in range(blocks.shape[0]):
+        lo, hi = blocks[r, 0], blocks[r, 1]
+        _adam(params[lo:hi], grad[lo:hi], adam.exp_avg[lo:hi], adam.exp_avg_sq[lo:hi], adam, coef, t)
+
+
+@njit(**_PIECE)
+def _adam(params, grad, exp_avg, exp_avg_sq, adam, coef, t):
+    F = params.dtype.type
     one_m_b1, one_m_b2, b2, eps = F(1.0 - adam.beta1), F(1.0 - adam.beta2), F(adam.beta2), F(adam.eps)
     bc2s = F(math.sqrt(1.0 - adam.beta2 ** t))
     step_size = F(adam.lr / (1.0 - adam.beta1 ** t))
@@ -441,17 +604,65 @@ def adam_state(optimizer: torch.optim.Adam, p: torch.Tensor) -> dict:
     return st
 
 
+def part_blocks(spec: NetSpec) -> np.ndarray:
+    """(2, 4, 2) int64: the [start, end) ranges of the flat parameter vector that belong to the actor (row 0:
+    a0.W, a0.b, a_out.W, a_out.b) and to the critic (row 1: c0.W, c0.b, c_out.W, c_out.b)."""
+    ranges, i = {}, 0
+    for name, shape in spec.layout():
+        ranges[name] = (i, i + math.prod(shape))
+        i += math.prod(shape)
+    return np.array([[ranges[f"{net}{layer}"] for layer in ("0.W", "0.b", "_out.W", "_out.b")] for net in "ac"],
+                    np.int64)
+
+
+_WORKER = None  # the thread that runs the critic's part of a two-thread update (made on first use)
+
+
+def _worker():
+    global _WORKER
+    if _WORKER is None:
+        _WORKER = ThreadPoolExecutor(max_workers=1, thread_name_prefix="exocrutch-update")
+    return _WORKER
+
+
+def _run_update(args: tuple, threads: int) -> int:
+    """ppo_update over ``args`` in this thread (threads 1), or its actor part here and its critic part in the
+    worker thread (threads 2); if either side fails the other is released and the error raised."""
+    sync = new_sync()
+    if threads == 1:
+        return ppo_update(*args, BOTH, sync)
+
+    def abort(_=None) -> None:
+        sync.flags[16] = 1
+
+    critic = _worker().submit(ppo_update, *args, CRITIC, sync)
+    critic.add_done_callback(lambda f: abort() if f.exception() is not None else None)
+    try:
+        steps = ppo_update(*args, ACTOR, sync)
+    except BaseException:
+        abort()  # the worker returns once it sees this
+        wait([critic])
+        raise
+    critic_steps = critic.result()  # raises the worker's error
+    if steps < 0 or critic_steps != steps:
+        raise RuntimeError("the two-thread update was aborted")
+    return steps
+
+
 def compiled_update(optimizer: torch.optim.Adam, samples: Samples, perms: np.ndarray, minibatch_size: int,
-                    coefs: LossCoefs, spec: NetSpec, max_grad_norm: float) -> tuple[np.ndarray, int]:
+                    coefs: LossCoefs, spec: NetSpec, max_grad_norm: float, threads: int = 1) -> tuple[np.ndarray, int]:
     """All ``len(perms)`` epochs of minibatch steps (gradient, clip, Adam) in one numba call, in place on the
     optimizer's parameter and state (so checkpoints hold them as for any torch optimizer).
 
     The optimizer holds one flat parameter vector (layout of ``spec``, one hidden layer); ``perms[e]`` is the
-    sample order of epoch e.  Returns (sums of the per-minibatch stats [pg, v, entropy, kl, clipfrac] in float64,
-    number of minibatch steps).
+    sample order of epoch e.  ``threads`` 2: the actor's and the critic's gradient and Adam step run in two
+    threads (the same arithmetic: the result is bit-identical to ``threads`` 1).  Returns (sums of the
+    per-minibatch stats [pg, v, entropy, kl, clipfrac] in float64, number of minibatch steps).
     """
     if len(spec.hidden_sizes) != 1:
         raise ValueError("the compiled update supports exactly one hidden layer")
+    if threads not in (1, 2):
+        raise ValueError(f"threads={threads!r}: the compiled update runs in 1 or 2 threads (actor | critic)")
     if len(optimizer.param_groups) != 1 or len(optimizer.param_groups[0]["params"]) != 1:
         raise ValueError("the compiled update needs an optimizer over one flat parameter vector")
     group = optimizer.param_groups[0]
@@ -471,7 +682,8 @@ def compiled_update(optimizer: torch.optim.Adam, samples: Samples, perms: np.nda
               bool(coefs.clip_vloss), float(coefs.vf_clip_coef), float(max_grad_norm), float(spec.min_std),
               int(minibatch_size))
     stats = np.zeros(5, np.float64)
-    n_mb = ppo_update(Net.of(flat, spec), Net.of(np.zeros_like(flat), spec), adam, samples,
-                      np.ascontiguousarray(perms, dtype=np.int64), c, stats)
+    args = (Net.of(flat, spec), Net.of(np.zeros_like(flat), spec), adam, samples,
+            np.ascontiguousarray(perms, dtype=np.int64), c, stats, part_blocks(spec))
+    n_mb = _run_update(args, threads)
     st["step"] += n_mb
     return stats, int(n_mb)

@@ -99,7 +99,7 @@ class Learner:
         perms = np.stack([self.rng.permutation(len(idx)) for _ in range(cfg.update_epochs)])
         if cfg.update_impl == "fused":  # all epochs x minibatches in one numba call (same maths, same RNG draws)
             stats_sum, n_mb = compiled_update(self.optimizer, samples, perms, cfg.minibatch_size, self.coefs,
-                                              self.spec, cfg.max_grad_norm)
+                                              self.spec, cfg.max_grad_norm, cfg.update_threads)
         else:
             stats_sum, n_mb = self._autograd_update(samples, perms)
         row = dict(zip(LOSS_STATS, (stats_sum / max(n_mb, 1)).tolist()))
