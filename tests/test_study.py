@@ -136,6 +136,22 @@ def local_sweep(tmp_path_factory):
     return root, man
 
 
+def test_sweep_gives_each_run_its_share_of_threads(tmp_path):
+    """More cores than runs: each run gets cores / runs simulator threads (update threads: at most 2); as many
+    runs as cores: one each; the sweep's own overrides win."""
+    assert S.thread_share(jobs=16, runs=5, cpus=16) == 3
+    assert S.thread_share(jobs=2, runs=25, cpus=2) == 1
+    assert S.thread_share(jobs=4, runs=25, cpus=2) == 1
+    job = _spec(tmp_path).jobs()[0]
+    cfg = S.build_run_config(S.with_threads(job, 3))
+    assert cfg.env_kwargs["num_threads"] == 3 and cfg.update_threads == 2
+    cfg = S.build_run_config(S.with_threads(job, 1))
+    assert cfg.env_kwargs["num_threads"] == 1 and cfg.update_threads == 1
+    own = _spec(tmp_path, extra=["env_kwargs.num_threads=2", "update_threads=1"]).jobs()[0]
+    cfg = S.build_run_config(S.with_threads(own, 8))
+    assert cfg.env_kwargs["num_threads"] == 2 and cfg.update_threads == 1
+
+
 def test_sweep_local_writes_runs_and_manifest(local_sweep):
     root, man = local_sweep
     assert sorted(r["name"] for r in man["runs"]) == ["w0-s0", "w0-s1", "w10000-s0", "w10000-s1"]

@@ -12,7 +12,8 @@ shows each running run's iteration and latest mean episode return.
 
 ``table``, ``plot`` and ``report`` also take a single run folder (no sweep.json): a sweep of that one run.
 
-Runs execute in separate processes (``jobs`` at a time) or as Ray tasks (``ray_address``).  A run that
+Runs execute in separate processes (``jobs`` at a time, each with its share of the CPUs as simulator and update
+threads: :func:`thread_share`) or as Ray tasks (``ray_address``).  A run that
 crashes (exception or dead process) is reported and the others go on; running the sweep again skips
 finished runs (``policy.pt`` present), resumes unfinished ones from their last checkpoint and restarts
 those that crashed before their first checkpoint.
@@ -314,6 +315,8 @@ def run_sweep(spec: SweepSpec, jobs: int | None = None, ray_address: str | None 
     if n_skip:
         echo(f"{n_skip} of {len(all_jobs)} runs already finished: skipped")
     jobs = max(1, jobs or os.cpu_count() or 1)
+    if not ray_address:  # (a Ray task takes one CPU and the run's own thread settings)
+        todo = [with_threads(j, thread_share(jobs, len(todo))) for j in todo]
     ray_started = _ray_connect(ray_address, jobs) if (ray_address and todo) else False
     bar = IterationBar(todo, enabled=progress and bool(todo))
 
@@ -421,6 +424,29 @@ class IterationBar:
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
+
+
+def thread_share(jobs: int, runs: int, cpus: int | None = None) -> int:
+    """Threads for each run: the machine's CPUs divided among the runs that train at once (at least 1; on a
+    machine with as many runs as cores, one each)."""
+    cpus = cpus or os.cpu_count() or 1
+    return max(1, cpus // max(1, min(jobs, runs)))
+
+
+def with_threads(job: dict[str, Any], threads: int) -> dict[str, Any]:
+    """The job with its share of ``threads``: the batched simulator's ``env_kwargs.num_threads`` and the fused
+    update's ``update_threads`` (at most 2), unless the sweep's overrides set them.  Neither changes a run's
+    result, so a sweep may be resumed on another machine."""
+    from exocrutch.ppo.config import SIM_THREADS_KEY, TRUSTED_VEC_ENV_FNS, UPDATE_THREADS
+
+    cfg = build_run_config(job)
+    given = {o.split("=", 1)[0].strip() for o in job["overrides"]}
+    extra = []
+    if cfg.vec_env_fn in TRUSTED_VEC_ENV_FNS and f"env_kwargs.{SIM_THREADS_KEY}" not in given:
+        extra.append(f"env_kwargs.{SIM_THREADS_KEY}={threads}")
+    if cfg.update_impl == "fused" and "update_threads" not in given:
+        extra.append(f"update_threads={min(threads, max(UPDATE_THREADS))}")
+    return {**job, "overrides": extra + list(job["overrides"])}
 
 
 def _run_processes(todo: list[dict], jobs: int, started, finished, tick=lambda: None) -> None:
