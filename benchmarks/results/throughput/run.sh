@@ -17,3 +17,4 @@ uptime | tee "$OUT/after.txt"
 PYTHONPATH=$ROOT/src "$PY" benchmarks/train_throughput.py --label "after (issue 14)" --iterations 8 \
   --shapes 16x128,64x32,128x16 --threads 1,2 --update-threads 1,2 --json "$OUT/after.json" \
   --plot "$OUT/scaling.png" --before "$OUT/before.json" | tee -a "$OUT/after.txt"
+"$PY" benchmarks/throughput_table.py "$OUT/before.json" "$OUT/after.json" | tee "$OUT/table.md"
