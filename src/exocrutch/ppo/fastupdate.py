@@ -15,7 +15,9 @@ forward ``B x D @ D x 2H`` and its weight gradient ``2H x B @ B x D``) go to num
 
 Threads: the actor and the critic share no parameter, only the global gradient norm of the clip.  With
 ``threads=2`` (``PPOConfig.update_threads``) one thread computes the actor's gradient and Adam step and another the
-critic's; once per minibatch they exchange their squared norms (a spin-wait on atomics, then ``sched_yield``).
+critic's (and, to even the load, half of the actor's first-layer weight gradient); in every minibatch step they
+meet twice: the actor hands over its dL/d(pre-activation), and they exchange their squared norms (spin-waits on
+atomics, then ``sched_yield``).
 One thread runs the same two halves one after the other, so both give the same bits.
 
 Numerics: float32 (the parameter dtype) or float64 (used by the tests for a tight comparison with the
@@ -230,6 +232,14 @@ class Coefs(NamedTuple):
 #: the parts of the update a call computes (bit flags): the two nets share only the global gradient norm
 ACTOR, CRITIC = 1, 2
 BOTH = ACTOR | CRITIC
+
+
+@njit(**_PIECE)
+def shared_rows(hidden):
+    """The actor's first-layer weight-gradient rows from this one on are computed in the critic's thread (the
+    critic's own gradient costs ~3/4 of the actor's, which has the heads and the loss); in one thread the same two
+    products run one after the other."""
+    return hidden // 2
 #: spin-wait iterations at the norm exchange before each ``sched_yield`` (so that two parts on one busy core
 #: still make progress)
 SPINS_BEFORE_YIELD = 2000
@@ -284,31 +294,51 @@ def _store_release(typingctx, arr, i, value):
 
 
 class Sync(NamedTuple):
-    """Where two calls running one part each meet once per minibatch step (:func:`new_sync`)."""
+    """Where two calls running one part each meet in every minibatch step (:func:`new_sync`)."""
 
-    flags: np.ndarray  # int64: [0] steps the actor part posted, [8] the critic's, [16] abort (each on its own line)
-    sq: np.ndarray  # float64 (2, 2): [part, step parity] the part's squared gradient norm
+    flags: np.ndarray  # int64, each on its own cache line: [0] steps the actor posted its norm, [8] the critic's,
+    #                    [16] abort, [24] steps the actor posted gz
+    sq: np.ndarray  # float64 (3, 2): [norm part, step parity] the squared gradient norm of part 0, 1, 2 (blocks)
+    gz: np.ndarray  # (minibatch, H): the actor's dL/d(pre-activation), whose second half of columns' weight
+    #                 gradient the critic's thread computes (the critic has less to do)
 
 
-def new_sync() -> Sync:
-    return Sync(np.zeros(24, np.int64), np.zeros((2, 2), np.float64))
+def new_sync(minibatch_size: int, hidden: int, dtype) -> Sync:
+    return Sync(np.zeros(32, np.int64), np.zeros((3, 2), np.float64), np.empty((minibatch_size, hidden), dtype))
 
 
 @njit(**_PIECE)
-def _exchange(sync, sq, p, step):
-    """Post this part's squared norm sq[p] for minibatch step ``step`` and wait for the other's (into
-    sq[1 - p]); False if the caller aborted the update instead."""
-    slot = step % 2  # two slots: a part may post step+1 before the other has read step's value
-    sync.sq[p, slot] = sq[p]
-    _store_release(sync.flags, 8 * p, step + 1)
+def _post(sync, flag, step):
+    _store_release(sync.flags, flag, step + 1)
+
+
+@njit(**_PIECE)
+def _wait(sync, flag, step):
+    """Wait until the other thread posted ``flag`` for ``step``; False if the caller aborted the update."""
     spins = 0
-    while _load_acquire(sync.flags, 8 * (1 - p)) < step + 1:
+    while _load_acquire(sync.flags, flag) < step + 1:
         if _load_acquire(sync.flags, 16) != 0:
             return False
         spins += 1
         if spins >= SPINS_BEFORE_YIELD:
             _yield()
-    sq[1 - p] = sync.sq[1 - p, slot]
+    return True
+
+
+@njit(**_PIECE)
+def _exchange(sync, sq, is_actor, step):
+    """Post this thread's squared norms (actor: sq[0]; critic: sq[1], sq[2]) for minibatch step ``step`` and
+    read the other's; False if the caller aborted the update instead."""
+    slot = step % 2  # two slots: a thread may post step+1 before the other has read step's values
+    mine = (0, 0) if is_actor else (1, 2)
+    for k in mine:
+        sync.sq[k, slot] = sq[k]
+    _post(sync, 0 if is_actor else 8, step)
+    if not _wait(sync, 8 if is_actor else 0, step):
+        return False
+    for k in range(3):
+        if k != mine[0] and k != mine[1]:
+            sq[k] = sync.sq[k, slot]
     return True
 
 
@@ -322,20 +352,23 @@ def ppo_update(net, grad, adam, samples, perms, c, stats, blocks, part, sync):
     net, grad: :class:`Net` views of the parameters and of a gradient buffer of the same layout; adam:
     :class:`Adam`; samples: :class:`Samples`; perms (K x n): the sample order of each epoch; c: :class:`Coefs`;
     stats (5,) float64: sums over minibatches of [pg_loss, v_loss, entropy, approx_kl, clipfrac]; blocks
-    (2, R, 2) int64: the [start, end) ranges of the flat vector that are the actor's (0) and the critic's (1).
+    (3, R, 2) int64: the [start, end) ranges of the flat vector in each part of the gradient norm
+    (:func:`part_blocks`).
 
     ``part``: BOTH, or ACTOR / CRITIC for one of two concurrent calls (threads) that share ``sync``: each
-    computes its net's gradient, they exchange the two squared norms (the clip is global) and each steps Adam on
-    its own parameters.  The arithmetic of every part is the same either way, so the result is bit-identical.
+    computes its net's gradient (the critic's thread also the actor's first-layer weight gradient of the rows from
+    :func:`shared_rows` on, from ``sync.gz``), they exchange the squared norms (the clip is global) and each steps
+    Adam on its own net.  The arithmetic of every part is the same either way, so the result is bit-identical.
     Returns the number of minibatch steps (-1: aborted through ``sync``).
     """
     dtype, mb = net.flat.dtype, c.minibatch_size
     H2, D = net.in_W.shape
-    A2 = net.actor_W.shape[0]
-    ub, h, gz = np.empty((mb, D), dtype), np.empty((mb, H2 // 2), dtype), np.empty((mb, H2 // 2), dtype)
+    H, A2 = H2 // 2, net.actor_W.shape[0]
+    Hs = shared_rows(H)
+    ub, h, gz = np.empty((mb, D), dtype), np.empty((mb, H), dtype), np.empty((mb, H), dtype)
     out, gout = np.empty((mb, A2), dtype), np.empty((mb, A2), dtype)
     v, gv, advb = np.empty(mb, dtype), np.empty(mb, dtype), np.empty(mb, dtype)
-    sq = np.zeros(2)
+    sq = np.zeros(3)
     K, n = perms.shape
     steps = 0
     for e in range(K):
@@ -344,26 +377,35 @@ def ppo_update(net, grad, adam, samples, perms, c, stats, blocks, part, sync):
             idx = perms[e, s:s + B]
             for b in range(B):  # gather the minibatch
                 ub[b, :] = samples.u[idx[b], :]
-            if part & ACTOR:
-                _actor_gradient(net, grad, ub[:B], h[:B], gz[:B], out[:B], gout[:B], advb, idx, samples, c, stats)
+            if part & ACTOR:  # gradient of norm part 0; sync.gz for part 1
+                _actor_gradient(net, grad, ub[:B], h[:B], sync.gz[:B], out[:B], gout[:B], advb, idx, samples, c,
+                                stats, Hs)
+                _post(sync, 24, steps)
                 sq[0] = _sum_squares(grad.flat, blocks[0])
-            if part & CRITIC:
+            if part & CRITIC:  # gradient of norm parts 1 (the actor's, from sync.gz) and 2 (the critic's)
                 _critic_gradient(net, grad, ub[:B], h[:B], gz[:B], v, gv, idx, samples, c, stats)
+                if part != BOTH and not _wait(sync, 24, steps):
+                    return -1
+                _gemm(True, False, sync.gz[:B, Hs:], ub[:B], grad.in_W[Hs:H])
                 sq[1] = _sum_squares(grad.flat, blocks[1])
-            if part != BOTH and not _exchange(sync, sq, 0 if part == ACTOR else 1, steps):
+                sq[2] = _sum_squares(grad.flat, blocks[2])
+            if part != BOTH and not _exchange(sync, sq, part == ACTOR, steps):
                 return -1
-            t = adam.steps_done + steps + 1
-            for p in range(2):
-                if part & (ACTOR if p == 0 else CRITIC):
-                    _clip_and_adam(net.flat, grad.flat, adam, blocks[p], sq[0] + sq[1], c.max_grad_norm, t)
+            t, total = adam.steps_done + steps + 1, sq[0] + sq[1] + sq[2]
+            if part & ACTOR:
+                _clip_and_adam(net.flat, grad.flat, adam, blocks[0], total, c.max_grad_norm, t)
+                _clip_and_adam(net.flat, grad.flat, adam, blocks[1], total, c.max_grad_norm, t)
+            if part & CRITIC:
+                _clip_and_adam(net.flat, grad.flat, adam, blocks[2], total, c.max_grad_norm, t)
             steps += 1
     return steps
 
 
 @njit(**_PIECE)
-def _actor_gradient(net, grad, ub, h, gz, out, gout, advb, idx, samples, c, stats):
+def _actor_gradient(net, grad, ub, h, gz, out, gout, advb, idx, samples, c, stats, rows):
     """The actor on the minibatch ub (B x D): forward (h = its hidden layer, out = mean | std pre-activation),
-    the clipped surrogate and entropy terms (into stats), and the gradient of its parameters, into grad."""
+    the clipped surrogate and entropy terms (into stats), and the gradient of its parameters, into grad (of the
+    first-layer weights only rows < ``rows``; gz keeps dL/d(pre-activation) for the others)."""
     B, H = h.shape
     A2 = out.shape[1]
     F = h.dtype.type
@@ -391,7 +433,7 @@ def _actor_gradient(net, grad, ub, h, gz, out, gout, advb, idx, samples, c, stat
         for j in range(H):
             hj = h[b, j]
             gz[b, j] *= one - hj * hj
-    _first_layer_gradient(gz, ub, grad.in_W[:H], grad.in_b[:H])
+    _first_layer_gradient(gz, ub, grad.in_W[:H], grad.in_b[:H], rows)  # rows from ``rows`` on: ppo_update
 
 
 @njit(**_PIECE)
@@ -423,15 +465,15 @@ def _critic_gradient(net, grad, ub, h, gz, v, gv, idx, samples, c, stats):
         for j in range(H):
             hj = h[b, j]
             gz[b, j] = gv[b] * net.critic_W[j] * (one - hj * hj)  # dL/dh
-    _first_layer_gradient(gz, ub, grad.in_W[H:], grad.in_b[H:])
+    _first_layer_gradient(gz, ub, grad.in_W[H:], grad.in_b[H:], H)
 
 
 @njit(**_PIECE)
-def _first_layer_gradient(gz, ub, gW, gb):
-    """gW = gz^T ub, gb = column sums of gz (dL/d(pre-activation) gz, B x H)."""
+def _first_layer_gradient(gz, ub, gW, gb, rows):
+    """gW[:rows] = gz[:, :rows]^T ub, gb = column sums of gz (dL/d(pre-activation) gz, B x H)."""
     B, H = gz.shape
     zero = gz.dtype.type(0.0)
-    _gemm(True, False, gz, ub, gW)
+    _gemm(True, False, gz[:, :rows], ub, gW[:rows])
     for j in range(H):
         gb[j] = zero
     for b in range(B):
@@ -605,14 +647,19 @@ def adam_state(optimizer: torch.optim.Adam, p: torch.Tensor) -> dict:
 
 
 def part_blocks(spec: NetSpec) -> np.ndarray:
-    """(2, 4, 2) int64: the [start, end) ranges of the flat parameter vector that belong to the actor (row 0:
-    a0.W, a0.b, a_out.W, a_out.b) and to the critic (row 1: c0.W, c0.b, c_out.W, c_out.b)."""
+    """(3, 4, 2) int64: the [start, end) ranges of the flat parameter vector in the three parts of the gradient
+    norm -- 0: the actor's a0.W rows < shared_rows, a0.b, a_out.W, a_out.b; 1: the other a0.W rows (their
+    gradient computed in the critic's thread); 2: the critic's c0.W, c0.b, c_out.W, c_out.b (empty ranges pad)."""
     ranges, i = {}, 0
     for name, shape in spec.layout():
         ranges[name] = (i, i + math.prod(shape))
         i += math.prod(shape)
-    return np.array([[ranges[f"{net}{layer}"] for layer in ("0.W", "0.b", "_out.W", "_out.b")] for net in "ac"],
-                    np.int64)
+    H, D = spec.hidden_sizes[0], spec.obs_dim
+    split = ranges["a0.W"][0] + shared_rows(H) * D
+    actor = [(ranges["a0.W"][0], split)] + [ranges[k] for k in ("a0.b", "a_out.W", "a_out.b")]
+    shared = [(split, ranges["a0.W"][1])] + [(0, 0)] * 3
+    critic = [ranges[k] for k in ("c0.W", "c0.b", "c_out.W", "c_out.b")]
+    return np.array([actor, shared, critic], np.int64)
 
 
 _WORKER = None  # the thread that runs the critic's part of a two-thread update (made on first use)
@@ -628,7 +675,7 @@ def _worker():
 def _run_update(args: tuple, threads: int) -> int:
     """ppo_update over ``args`` in this thread (threads 1), or its actor part here and its critic part in the
     worker thread (threads 2); if either side fails the other is released and the error raised."""
-    sync = new_sync()
+    sync = new_sync(args[5].minibatch_size, args[0].in_W.shape[0] // 2, args[0].flat.dtype)
     if threads == 1:
         return ppo_update(*args, BOTH, sync)
 
