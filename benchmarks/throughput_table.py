@@ -1,10 +1,13 @@
 """The before/after throughput table (Markdown) from two ``train_throughput.py --json`` files.
 
-    python benchmarks/throughput_table.py BEFORE.json AFTER.json
+    python benchmarks/throughput_table.py BEFORE.json[,BEFORE2.json...] AFTER.json[,AFTER2.json...]
+
+Several files per side (repeated runs) are averaged: steps/s and the physics bound, configuration by
+configuration.
 
 Per simulator thread count: the bare batched env (16 copies, the paper preset's, and the best copy count
 measured) and whole training (the paper preset's 16 x 128 shape, and the fastest configuration measured), in
-env steps/s, as a fraction of the physics bound, and (training) as a multiple of SB3 PPO (AFTER's SB3 figure,
+env steps/s, as a fraction of the physics bound (one for both sides: the mean of their measurements), and (training) as a multiple of SB3 PPO (AFTER's SB3 figure,
 else BEFORE's).  Then every training configuration of both files.  Not a test.
 """
 
@@ -24,8 +27,9 @@ def rows(before: dict, after: dict) -> list[str]:
     def fmt(v, x=False):
         return "–" if v is None else (f"{v:.2f}" if x else f"{v:,.0f}")
 
+    pooled = (before["bound_per_thread"] + after["bound_per_thread"]) / 2  # one bound for both: it varies run to run
     for th in threads:
-        bound = {rec["label"]: rec["bound_per_thread"] * th for rec in (before, after)}
+        bound = {rec["label"]: pooled * th for rec in (before, after)}
         for what, pick in (("bare env, 16 copies", lambda rec: _bare(rec, th, 16)),
                            ("bare env, best copies", lambda rec: _bare(rec, th, None)),
                            ("training, 16×128, update 1 thread", lambda rec: _train(rec, th, (16, 128, 1))),
@@ -40,9 +44,9 @@ def rows(before: dict, after: dict) -> list[str]:
             sa = fmt(as_ and sb3 and as_ / sb3, True) if is_training else "–"
             out.append(f"| {th} | {label} | {fmt(bs)} | {fmt(as_)} | {xb} | {xa} | {sb} | {sa} |")
     if sb3:
-        out.append(f"\nSB3 PPO (1 env × 2048, DummyVecEnv): {sb3:,.0f} steps/s. Physics bound: "
-                   f"{after['bound_per_thread']:,.0f} steps/s per thread (after run), "
-                   f"{before['bound_per_thread']:,.0f} (before run).")
+        out.append(f"\nSB3 PPO (1 env × 2048, DummyVecEnv): {sb3:,.0f} steps/s. Physics bound (× bound above): "
+                   f"{pooled:,.0f} steps/s per thread, the mean of the before runs' {before['bound_per_thread']:,.0f} "
+                   f"and the after runs' {after['bound_per_thread']:,.0f}.")
     return out
 
 
@@ -76,8 +80,29 @@ def all_configs(rec: dict, sb3: float | None) -> list[str]:
     return out
 
 
+def merge(records: list[dict]) -> dict:
+    """The mean of repeated runs: every number of matching bare-env / training entries, the bound, SB3."""
+    def mean(xs):
+        return sum(xs) / len(xs)
+
+    out = dict(records[0])
+    for key, ident in (("bare", ("copies", "threads")), ("training", ("N", "T", "threads", "update_threads", "impl"))):
+        groups: dict[tuple, list[dict]] = {}
+        for rec in records:
+            for e in rec[key]:
+                groups.setdefault(tuple(e[k] for k in ident), []).append(e)
+        out[key] = [{**g[0], **{k: mean([e[k] for e in g]) for k, v in g[0].items()
+                                if isinstance(v, (int, float)) and k not in ident}, "runs": len(g)}
+                    for g in groups.values()]
+    for k in ("raw_mj_step", "bound_per_thread"):
+        out[k] = mean([r[k] for r in records])
+    sb3 = [r["sb3"]["sps"] for r in records if r.get("sb3")]
+    out["sb3"] = {"sps": mean(sb3)} if sb3 else None
+    return out
+
+
 def main() -> None:
-    before, after = (json.loads(Path(p).read_text()) for p in sys.argv[1:3])
+    before, after = (merge([json.loads(Path(p).read_text()) for p in arg.split(",")]) for arg in sys.argv[1:3])
     sb3 = (after.get("sb3") or before.get("sb3") or {}).get("sps")
     print("\n".join(rows(before, after) + all_configs(before, sb3) + all_configs(after, sb3)))
 

@@ -309,11 +309,16 @@ def plot_scaling(after: dict, before: dict | None, path: Path) -> None:
         if rec.get("sb3"):
             ax.axhline(rec["sb3"]["sps"], color="red", lw=0.8, ls=style, label=f"SB3 PPO ({rec['label']})")
     ax.set(xlabel="simulator threads", ylabel="env steps/s", xticks=threads, title="one run against threads")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=6, loc="upper left")
     for t in threads:
         pts = sorted((b["copies"], b["sps"]) for b in after["bare"] if b["threads"] == t)
-        bx.plot([p[0] for p in pts], [p[1] for p in pts], marker="o", label=f"bare env, {t} thread(s)")
-        bx.axhline(after["bound_per_thread"] * t, ls="--", lw=0.8, color=bx.lines[-1].get_color())
+        bx.plot([p[0] for p in pts], [p[1] for p in pts], marker="o", label=f"{after['label']}: {t} thread(s)")
+        color = bx.lines[-1].get_color()
+        bx.axhline(after["bound_per_thread"] * t, ls="--", lw=0.8, color=color)
+        if before is not None:
+            pts = sorted((b["copies"], b["sps"]) for b in before["bare"] if b["threads"] == t)
+            bx.plot([p[0] for p in pts], [p[1] for p in pts], ":", marker=".", color=color,
+                    label=f"{before['label']}: {t} thread(s)")
     copies = sorted({b["copies"] for b in after["bare"]})
     bx.set_xscale("log", base=2)
     bx.minorticks_off()
