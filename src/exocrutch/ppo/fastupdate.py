@@ -232,6 +232,9 @@ class Coefs(NamedTuple):
 #: the parts of the update a call computes (bit flags): the two nets share only the global gradient norm
 ACTOR, CRITIC = 1, 2
 BOTH = ACTOR | CRITIC
+#: spin-wait iterations at a meeting point before each ``sched_yield`` (so that two parts on one busy core
+#: still make progress)
+SPINS_BEFORE_YIELD = 2000
 
 
 @njit(**_PIECE)
@@ -240,9 +243,6 @@ def shared_rows(hidden):
     critic's own gradient costs ~3/4 of the actor's, which has the heads and the loss); in one thread the same two
     products run one after the other."""
     return hidden // 2
-#: spin-wait iterations at the norm exchange before each ``sched_yield`` (so that two parts on one busy core
-#: still make progress)
-SPINS_BEFORE_YIELD = 2000
 
 
 def _find_yield():
