@@ -99,13 +99,13 @@ def test_reward_terms_against_hand_computed_values():
     # lateral drift and action cost
     assert R.reward_terms(_q(y_position=-0.3), zero, cfg)["walk_straight"][0] == pytest.approx(-0.3)
     assert R.reward_terms(_q(), np.full((1, 10), 0.5), cfg)["action"][0] == pytest.approx(-0.1 * 10 * 0.25)
-    # the gait terms weigh 0 in the paper's preset; in "gait": 5 exp(-e/σ²) and 3 × the support match
+    # the gait terms weigh 0 in the paper's preset; in "gait": 5 exp(-e/σ²) and 8 × the support match
     assert R.reward_terms(_q(imitation_error=0.04, support_match=0.75), zero, cfg)["imitation"][0] == 0.0
     gait = EnvConfig.from_preset("gait")
     t = R.reward_terms(_q(imitation_error=0.04, end_effector_error=0.001, support_match=0.75), zero, gait)
     assert t["imitation"][0] == pytest.approx(5 * np.exp(-0.04 / 0.2**2))
     assert t["end_effector"][0] == pytest.approx(5 * np.exp(-0.001 / 0.05**2))
-    assert t["support"][0] == pytest.approx(3 * 0.75)
+    assert t["support"][0] == pytest.approx(8 * 0.75)
     # eq. 15 as printed (linear) is one config value away; the baseline is w = 0
     lin = EnvConfig(crutch_force_exponent=1)
     assert R.reward_terms(_q(), zero, lin)["crutch_reaction_force"][0] == pytest.approx(-4e4 * 0.004)
