@@ -9,7 +9,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 S=${1:-runs/v9}
-OUT=results/gait
+OUT=${OUT:-results/gait}  # where the artifacts go
 x=.venv/bin/exocrutch
 RUNS=(); for r in "$S"/w*-s*; do [ -d "$r" ] && RUNS+=("$r"); done  # run folders (not their logs)
 for r in "${RUNS[@]}"; do  # a run stopped with Ctrl-C: its policy at the last checkpoint
