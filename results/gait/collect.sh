@@ -5,7 +5,7 @@
 # Table V, Fig. 4, the gait pictures (annotated strip, video, footfall diagram, gait-cycle angles) and the HTML
 # report, export each policy to ONNX and copy the small artifacts here. Usage: bash results/gait/collect.sh [RUNS_DIR]
 # The runs were trained with (results/gait/COMMANDS.md):
-#   exocrutch train --preset gait --w-crutch W --seed S --run-dir runs/gait/wW-sS --set progress_bar=false
+#   exocrutch train --preset gait --w-crutch W --seed S --run-dir runs/v10b/wW-sS --set progress_bar=false
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 S=${1:-runs/v9}

@@ -186,9 +186,9 @@ PRESETS: dict[str, dict] = {
     # for r_walk ends the episode.
     "tuned": {"c_walk": 100.0, "scales": {"walk": 5.0}, "action_mode": "pd", "healthy_pitch_range": (-0.3, 1.2)},
     # A real crutch gait: ``tuned`` plus residual PD targets about a reference four-point gait, the gait clock
-    # in the observation, reset at random phases, and two terms: imitation of the reference joint angles and
-    # a support schedule (each foot and crutch loaded when the reference has it on the ground, unloaded in its
-    # swing). Weights and reasons in docs/paper.md.
+    # in the observation, reset at random phases, and five terms (GAIT_TERMS): imitation of the reference joint
+    # angles and support places, a support schedule (each foot and crutch loaded when the reference has it on the
+    # ground, unloaded in its swing), foot slip and swing clearance. Weights and reasons in docs/paper.md.
     "gait": {"c_walk": 100.0, "action_mode": "pd", "healthy_pitch_range": (-0.3, 1.2), "reference": "four_point",
              "pd_action_scale": 0.3, "pd_leg_action_scale": 0.1, "pd_leg_stiffness": 1000.0, "pd_leg_damping": 50.0, "pd_arm_stiffness": 300.0,
              "pd_arm_damping": 10.0, "crutch_tip_lateral": 0.15,
