@@ -55,7 +55,7 @@ def _name(r: dict | None) -> str:
         return "–"
     if "copies" in r:
         return f"{r['copies']} copies"
-    return f"{r['N']}×{r['T']}, update {r['update_threads']}"
+    return f"{r['N']}×{r['T']}, update {r['update_threads']}" + (", async" if r.get("async_update") else "")
 
 
 def _bare(rec: dict, threads: int, copies: int | None) -> dict | None:
@@ -65,16 +65,17 @@ def _bare(rec: dict, threads: int, copies: int | None) -> dict | None:
 
 def _train(rec: dict, threads: int, cfg: tuple | None) -> dict | None:
     c = [r for r in rec["training"] if r["threads"] == threads and r["impl"] == "fused"
-         and (cfg is None or (r["N"], r["T"], r["update_threads"]) == cfg)]
+         and (cfg is None or ((r["N"], r["T"], r["update_threads"]) == cfg and not r.get("async_update")))]
     return max(c, key=lambda r: r["sps"]) if c else None
 
 
 def all_configs(rec: dict, sb3: float | None) -> list[str]:
-    out = [f"\n{rec['label']}:\n", "| shape | sim threads | update threads | steps/s | × bound | × SB3 | iteration s = "
-           "sim + policy fwd + update + other |", "|---|---:|---:|---:|---:|---:|---|"]
+    out = [f"\n{rec['label']}:\n", "| shape | sim threads | update threads | async | steps/s | × bound | × SB3 | "
+           "iteration s = sim + policy fwd + update + other |", "|---|---:|---:|---|---:|---:|---:|---|"]
     for r in rec["training"]:
         vs = f"{r['sps'] / sb3:.2f}" if sb3 else "–"
-        out.append(f"| {r['N']}×{r['T']} | {r['threads']} | {r['update_threads']} | {r['sps']:,.0f} | "
+        asy = "yes" if r.get("async_update") else "no"
+        out.append(f"| {r['N']}×{r['T']} | {r['threads']} | {r['update_threads']} | {asy} | {r['sps']:,.0f} | "
                    f"{r['sps'] / r['bound']:.2f} | {vs} | {r['iter_s']:.3f} = {r['sim_s']:.3f} + "
                    f"{r['policy_s']:.3f} + {r['update_s']:.3f} + {r['other_s']:.3f} |")
     return out
@@ -86,11 +87,12 @@ def merge(records: list[dict]) -> dict:
         return sum(xs) / len(xs)
 
     out = dict(records[0])
-    for key, ident in (("bare", ("copies", "threads")), ("training", ("N", "T", "threads", "update_threads", "impl"))):
+    for key, ident in (("bare", ("copies", "threads")), ("training", ("N", "T", "threads", "update_threads", "impl",
+                                                                       "async_update"))):
         groups: dict[tuple, list[dict]] = {}
         for rec in records:
             for e in rec[key]:
-                groups.setdefault(tuple(e[k] for k in ident), []).append(e)
+                groups.setdefault(tuple(e.get(k, False) for k in ident), []).append(e)  # older files: no async
         out[key] = [{**g[0], **{k: mean([e[k] for e in g]) for k, v in g[0].items()
                                 if isinstance(v, (int, float)) and k not in ident}, "runs": len(g)}
                     for g in groups.values()]

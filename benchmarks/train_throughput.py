@@ -113,7 +113,7 @@ def bare_env_rate(env_id: str, num_envs: int, threads: int, steps: int) -> float
 
 # ------------------------------------------------------------------------------------------------ learners
 def ours(env_id: str, iterations: int, num_envs: int, num_steps: int, threads: int, impl: str,
-         update_threads: int = 1) -> dict:
+         update_threads: int = 1, async_update: bool = False) -> dict:
     from exocrutch.ppo import PPOConfig, preset_path, train
 
     over = dict(num_envs=num_envs, num_steps=num_steps, total_iterations=iterations, minibatch_size=64,
@@ -121,6 +121,8 @@ def ours(env_id: str, iterations: int, num_envs: int, num_steps: int, threads: i
                 update_impl=impl, torch_threads=1)
     if update_threads != 1:
         over["update_threads"] = update_threads
+    if async_update:
+        over["async_update"] = True
     if env_id == EXO:
         cfg = PPOConfig.from_yaml(preset_path("paper"), env_kwargs={"num_threads": threads}, **over)
     else:
@@ -129,19 +131,24 @@ def ours(env_id: str, iterations: int, num_envs: int, num_steps: int, threads: i
         train(cfg, Path(d) / "run")
         with open(Path(d) / "run" / "progress.csv") as f:
             rows = list(csv.DictReader(f))[1:]  # first iteration excluded (numba cache load / warm-up)
+    if async_update:
+        rows = rows[:-1]  # the last iteration runs synchronously (a run ends with its update done)
     it_time = [cfg.batch_size / float(r["sps"]) for r in rows]
     mean = lambda k: statistics.mean(float(r[k]) for r in rows)  # noqa: E731
     t_it = statistics.mean(it_time)
     n_mb = -(-cfg.batch_size // 64) * 10
+    # async: the update overlaps the next rollout, so the parts do not add up to the iteration ("other" is nan)
+    other = float("nan") if async_update else t_it - mean("sim_s") - mean("policy_s") - mean("update_s")
     return {"sps": cfg.batch_size / t_it, "iter_s": t_it, "sim_s": mean("sim_s"), "policy_s": mean("policy_s"),
-            "update_s": mean("update_s"), "other_s": t_it - mean("sim_s") - mean("policy_s") - mean("update_s"),
+            "update_s": mean("update_s"), "other_s": other,
             "ms_per_mb": mean("update_s") / n_mb * 1e3, "spread": (min(it_time), max(it_time))}
 
 
-def has_update_threads() -> bool:
+def has_field(name: str) -> bool:
+    """Whether the code under test has this PPOConfig field (the script also times older code)."""
     from exocrutch.ppo import PPOConfig
 
-    return "update_threads" in PPOConfig.field_names()
+    return name in PPOConfig.field_names()
 
 
 def sb3(env_id: str, iterations: int, num_steps: int) -> dict:
@@ -191,6 +198,7 @@ def parse_args():
     ap.add_argument("--shapes", default="16x128,64x32", help="NxT rollout shapes (N*T = batch per iteration)")
     ap.add_argument("--threads", default="1,2", help="simulator threads to try (batched env only)")
     ap.add_argument("--update-threads", default="1,2", help="update_threads values to try (fused update)")
+    ap.add_argument("--async-update", default="0", help="async_update values to try (0, 1; 1 needs the field)")
     ap.add_argument("--copies", default="8,16,32,64,128", help="bare-env copies scaling (empty: none)")
     ap.add_argument("--impls", default="fused", help="update_impl values to time (fused, autograd)")
     ap.add_argument("--physics-seconds", type=float, default=3.0)
@@ -221,7 +229,8 @@ def bare_scaling(env_id: str, copies: list[int], threads: list[int], raw: float,
 
 
 def learner_runs(args, shapes, threads, raw: float, fs: int) -> list[dict]:
-    update_threads = ints(args.update_threads) if has_update_threads() else [1]
+    update_threads = ints(args.update_threads) if has_field("update_threads") else [1]
+    asyncs = [bool(a) for a in ints(args.async_update)] if has_field("async_update") else [False]
     out = []
     for N, T in shapes:
         for th in threads:
@@ -232,11 +241,12 @@ def learner_runs(args, shapes, threads, raw: float, fs: int) -> list[dict]:
             print(f"\n[{N} envs x {T} steps, {th} sim thread(s)]  physics bound {bound:,.0f} steps/s; bare batched "
                   f"env {bare:,.0f} steps/s ({bare / bound:.2f} of bound)   load {os.getloadavg()[0]:.2f}")
             for impl in args.impls.split(","):
-                for ut in update_threads if impl == "fused" else [1]:
-                    r = ours(args.env, args.iterations, N, T, th, impl, ut)
-                    out.append({"N": N, "T": T, "threads": th, "update_threads": ut, "impl": impl, "bound": bound,
-                                "bare_sps": bare, **r})
-                    print(f"  exocrutch PPO ({impl}, update {ut} thread(s)): {r['sps']:7,.0f} steps/s  iteration "
+                for ut, asy in [(u, a) for u in (update_threads if impl == "fused" else [1]) for a in asyncs]:
+                    r = ours(args.env, args.iterations, N, T, th, impl, ut, asy)
+                    out.append({"N": N, "T": T, "threads": th, "update_threads": ut, "async_update": asy,
+                                "impl": impl, "bound": bound, "bare_sps": bare, **r})
+                    print(f"  exocrutch PPO ({impl}, update {ut} thread(s){', async' if asy else ''}): "
+                          f"{r['sps']:7,.0f} steps/s  iteration "
                           f"{r['iter_s']:.3f}s [{r['spread'][0]:.3f}-{r['spread'][1]:.3f}] = sim {r['sim_s']:.3f} + "
                           f"policy fwd {r['policy_s']:.3f} + update {r['update_s']:.3f} ({r['ms_per_mb']:.2f} ms/"
                           f"minibatch) + other {r['other_s']:.3f}   -> {r['sps'] / bound:.2f} of physics bound   "
@@ -268,7 +278,8 @@ def main() -> None:
     print("\nsummary")
     for r in results:
         vs = f"{r['sps'] / s['sps']:5.2f}x SB3" if s else ""
-        print(f"  {r['N']:3d}x{r['T']:<5d} {r['threads']} sim thread(s), update {r['update_threads']} {r['impl']:8s}: "
+        asy = " async" if r.get("async_update") else ""
+        print(f"  {r['N']:3d}x{r['T']:<5d} {r['threads']} sim thread(s), update {r['update_threads']}{asy} {r['impl']:8s}: "
               f"{r['sps']:7,.0f} steps/s  {vs}  {r['sps'] / r['bound']:.2f} of bound ({r['bound']:,.0f})")
     record = {"label": args.label, "cpus": os.cpu_count(), "raw_mj_step": raw, "frame_skip": fs,
               "bound_per_thread": raw / fs, "bare": scaling, "training": results, "sb3": s}
@@ -297,11 +308,13 @@ def plot_scaling(after: dict, before: dict | None, path: Path) -> None:
             continue
         by_cfg: dict[tuple, list] = {}
         for r in rec["training"]:
-            by_cfg.setdefault((r["N"], r["T"], r["update_threads"]), []).append((r["threads"], r["sps"]))
-        for (N, T, ut), pts in sorted(by_cfg.items()):
+            key = (r["N"], r["T"], r["update_threads"], bool(r.get("async_update")))
+            by_cfg.setdefault(key, []).append((r["threads"], r["sps"]))
+        for i, ((N, T, ut, asy), pts) in enumerate(sorted(by_cfg.items())):
             pts.sort()
-            ax.plot([p[0] for p in pts], [p[1] for p in pts], style, marker="o",
-                    label=f"{rec['label']}: training {N}x{T}, update {ut} thr")
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], style, marker="^" if asy else "o",
+                    color=plt.cm.tab20(i % 20),
+                    label=f"{rec['label']}: training {N}x{T}, update {ut} thr{', async' if asy else ''}")
         best = {t: max(b["sps"] for b in rec["bare"] if b["threads"] == t) for t in threads
                 if any(b["threads"] == t for b in rec["bare"])}
         ax.plot(list(best), list(best.values()), style, marker="s", color="grey",

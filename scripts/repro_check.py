@@ -12,9 +12,10 @@ version of the package: to make a reference at an older commit, put that commit'
     git worktree remove /tmp/old
     PYTHONPATH=src python scripts/repro_check.py check ref.json
 
-``scripts/repro_reference.json`` was made so at 1752c7f (main before the names clean-up of issue 13; the
-reference of f1dfea8 no longer matched main's env: gait terms, foot slip, swing clearance); earlier ones, at 654a49c
-and f1dfea8, were matched 8 of 8 by the PPO redesign.
+``scripts/repro_reference.json`` was made so at 60c58b9 (main before ``async_update``, whose synchronous default
+matched it 8 of 8); the one of 1752c7f no longer matched main (the gait preset's weights and the update kernel's
+rounding changed since); earlier ones, at 654a49c, f1dfea8 and 1752c7f, were matched 8 of 8 by the PPO redesign
+and the names clean-up of issue 13.
 
 The ExoCrutch cases depend on the physics (``model.py``, ``envs/``), so a reference is only valid for code with the
 same physics; regenerate it at the commit before the trainer change (its commit is stored in the file).  The

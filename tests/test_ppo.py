@@ -252,9 +252,10 @@ def test_update_impls_agree_in_training(tmp_path):
 # ----------------------------------------------------------------------------------------------
 # learning
 # ----------------------------------------------------------------------------------------------
-def test_learns_inverted_pendulum(tmp_path):
+@pytest.mark.parametrize("async_update", [False, True])
+def test_learns_inverted_pendulum(tmp_path, async_update):
     cfg = PPOConfig(env_id="InvertedPendulum-v5", num_envs=2, num_steps=512, total_iterations=20,
-                    checkpoint_every=0, progress_bar=False, tensorboard=True, seed=1)
+                    checkpoint_every=0, progress_bar=False, tensorboard=True, seed=1, async_update=async_update)
     policy = load_policy(train(cfg, tmp_path / "run"))
     space = gym.make("InvertedPendulum-v5").action_space
     space.seed(0)
@@ -325,6 +326,40 @@ def test_update_threads_change_nothing_and_may_change_on_resume(ref_run, tmp_pat
     train(small_cfg(update_threads=1), run, resume=True)
     assert rows(run) == rows(ref_run)
     assert torch.equal(weights(run), weights(ref_run))
+
+
+def test_async_update_lags_one_iteration_deterministically(ref_run, tmp_path):
+    """async_update: iteration 1 is the synchronous run's (same rollout, same update); iteration 2's rollout is
+    collected with the weights from before update 1, so the runs part; the same seed repeats bit for bit, and a
+    resumed async run equals an uninterrupted one (checkpoint iterations run synchronously)."""
+    train(small_cfg(async_update=True), tmp_path / "a")
+    sync, lagged = rows(ref_run), rows(tmp_path / "a")
+    assert [r["iteration"] for r in lagged] == [r["iteration"] for r in sync]
+    assert [r["env_steps"] for r in lagged] == [r["env_steps"] for r in sync]
+    assert lagged[0] == sync[0]
+    assert lagged[1]["ep_return_mean"] != sync[1]["ep_return_mean"] or lagged[1]["policy_loss"] != sync[1]["policy_loss"]
+    assert not torch.equal(weights(tmp_path / "a"), weights(ref_run))
+    train(small_cfg(async_update=True), tmp_path / "b")
+    assert rows(tmp_path / "b") == lagged and torch.equal(weights(tmp_path / "b"), weights(tmp_path / "a"))
+
+    def interrupt(it, row):
+        if it == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(small_cfg(async_update=True), tmp_path / "c", callback=interrupt)
+    train(small_cfg(async_update=True), tmp_path / "c", resume=True)
+    assert rows(tmp_path / "c") == lagged and torch.equal(weights(tmp_path / "c"), weights(tmp_path / "a"))
+
+
+def test_async_update_stops_on_callback_with_the_finished_iterations(tmp_path):
+    """A callback stop while the next rollout's update is pending keeps only the finished iterations."""
+    run = tmp_path / "run"
+    train(small_cfg(async_update=True, checkpoint_every=0, total_iterations=6), run,
+          callback=lambda it, row: it < 3)
+    r = rows(run)
+    assert [int(x["iteration"]) for x in r] == [1, 2, 3] and int(r[-1]["env_steps"]) == 3 * 128
+    assert load_policy(run).meta["iteration"] == 3
 
 
 def test_next_step_autoreset_env(tmp_path):
@@ -483,7 +518,7 @@ def test_finished_run_is_extended_with_resume(tmp_path):
 def test_ctrl_c_says_where_it_stopped_and_how_to_resume(tmp_path, monkeypatch):
     from exocrutch.ppo.learner import Learner
 
-    update, calls = Learner.update, []
+    update, calls = Learner.update_job, []
 
     def interrupted_update(self, rollout, done):
         calls.append(done)
@@ -491,13 +526,13 @@ def test_ctrl_c_says_where_it_stopped_and_how_to_resume(tmp_path, monkeypatch):
             raise KeyboardInterrupt
         return update(self, rollout, done)
 
-    monkeypatch.setattr(Learner, "update", interrupted_update)
+    monkeypatch.setattr(Learner, "update_job", interrupted_update)
     small_cfg().to_yaml(tmp_path / "cfg.yaml")
     r = cli("train", "--preset", str(tmp_path / "cfg.yaml"), "--run-dir", str(tmp_path / "run"))
     assert r.exit_code == 130, r.output
     lines = r.output.strip().splitlines()
     assert len(lines) == 1 and "stopped in iteration 3 of 6" in lines[0] and "checkpoint of iteration 2" in lines[0]
     assert f"exocrutch train --resume {tmp_path / 'run'}" in lines[0]
-    monkeypatch.setattr(Learner, "update", update)
+    monkeypatch.setattr(Learner, "update_job", update)
     assert cli("train", "--resume", str(tmp_path / "run")).exit_code == 0
     assert len(rows(tmp_path / "run")) == 6

@@ -86,6 +86,11 @@ class PPOConfig:
     # threads of the fused update: 2 computes the actor's and the critic's gradient and Adam step side by side
     # (bit-identical to 1; docs/throughput.md)
     update_threads: int = 1
+    # True (APPO / Sample Factory style, never a preset's default): the update of iteration k runs in a background
+    # thread while iteration k+1's rollout is collected with the policy from before that update (one iteration of
+    # policy lag; the stored log-probabilities are the lagged policy's, so the PPO ratio corrects for it).
+    # Checkpoint iterations and the last one run synchronously, so resume stays exact.  docs/throughput.md
+    async_update: bool = False
     checkpoint_every: int = 100  # iterations; 0 disables checkpoints (and resume)
     keep_checkpoints: int = 3
     tensorboard: bool = True

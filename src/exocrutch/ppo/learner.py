@@ -4,7 +4,7 @@ with it: act during rollouts, and update on a rollout (paper §II-D, Tables II-I
 from __future__ import annotations
 
 import random
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import torch
@@ -83,10 +83,21 @@ class Learner:
     def policy(self, action_low: np.ndarray, action_high: np.ndarray, meta: dict) -> Policy:
         return Policy(self.spec, self.params.data, self.obs_norm.state_dict(), action_low, action_high, meta)
 
+    def freeze_acting(self) -> None:
+        """Act with a copy of the current weights until the next call (``async_update``: the update then changes
+        the weights while the next rollout is collected)."""
+        self.np_params = {k: v.numpy().copy() for k, v in views(self.params.data, self.spec).items()}
+
     # ------------------------------------------------------------------------------------ update
     def update(self, rollout: Rollout, iterations_done: int) -> dict[str, float]:
         """``update_epochs`` passes of minibatch clipped-PPO steps over the rollout's valid samples (Table II:
         K epochs, minibatch L); returns progress.csv's loss columns."""
+        return self.update_job(rollout, iterations_done)()
+
+    def update_job(self, rollout: Rollout, iterations_done: int) -> Callable[[], dict[str, float]]:
+        """:meth:`update` in two halves: this one now (learning rate, entropy coefficient, minibatch order from the
+        RNG), the returned function later, possibly in another thread (it touches only the weights, Adam and the
+        samples, never the RNG or the normalisers, so acting may go on meanwhile)."""
         cfg = self.cfg
         lr = learning_rate(cfg, iterations_done)
         self.optimizer.param_groups[0]["lr"] = lr
@@ -97,17 +108,21 @@ class Learner:
                           rollout.advantages.reshape(-1)[idx].astype(np.float32),
                           rollout.returns.reshape(-1)[idx].astype(np.float32), rollout.values.reshape(-1)[idx])
         perms = np.stack([self.rng.permutation(len(idx)) for _ in range(cfg.update_epochs)])
-        if cfg.update_impl == "fused":  # all epochs x minibatches in one numba call (same maths, same RNG draws)
-            stats_sum, n_mb = compiled_update(self.optimizer, samples, perms, cfg.minibatch_size, self.coefs,
-                                              self.spec, cfg.max_grad_norm, cfg.update_threads)
-        else:
-            stats_sum, n_mb = self._autograd_update(samples, perms)
-        row = dict(zip(LOSS_STATS, (stats_sum / max(n_mb, 1)).tolist()))
-        row["ent_coef"] = self.coefs.ent_coef
-        row["learning_rate"] = lr
-        row["explained_variance"] = explained_variance(rollout.values.reshape(-1)[idx],
-                                                       rollout.returns.reshape(-1)[idx])
-        return row
+        ent_coef = self.coefs.ent_coef
+
+        def run() -> dict[str, float]:
+            if cfg.update_impl == "fused":  # all epochs x minibatches in one numba call (same maths, same RNG draws)
+                stats_sum, n_mb = compiled_update(self.optimizer, samples, perms, cfg.minibatch_size, self.coefs,
+                                                  self.spec, cfg.max_grad_norm, cfg.update_threads)
+            else:
+                stats_sum, n_mb = self._autograd_update(samples, perms)
+            row = dict(zip(LOSS_STATS, (stats_sum / max(n_mb, 1)).tolist()))
+            row["ent_coef"] = ent_coef
+            row["learning_rate"] = lr
+            row["explained_variance"] = explained_variance(rollout.values.reshape(-1)[idx],
+                                                           rollout.returns.reshape(-1)[idx])
+            return row
+        return run
 
     def _autograd_update(self, samples: Samples, perms: np.ndarray) -> tuple[np.ndarray, int]:
         """The reference: autograd gradient, global-norm clip, torch's fused Adam, minibatch by minibatch."""

@@ -24,6 +24,7 @@ import io
 import json
 import subprocess
 import time
+from concurrent.futures import ThreadPoolExecutor
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Callable, Iterator
@@ -308,6 +309,14 @@ def train(cfg: PPOConfig, run_dir: str | Path, *, resume: bool = False, env_fn: 
             envs.close()
 
 
+def timed(job: Callable[[], dict]) -> Callable[[], tuple[dict, float]]:
+    """``job`` that also returns its own run time in seconds."""
+    def run() -> tuple[dict, float]:
+        t0 = time.perf_counter()
+        return job(), time.perf_counter() - t0
+    return run
+
+
 def _train(cfg: PPOConfig, run_dir: Path, envs: gym.vector.VectorEnv, ckpt: dict | None,
            callback: Callback | None) -> Path:
     autoreset, spec = _check_spaces(envs, cfg)
@@ -326,30 +335,54 @@ def _train(cfg: PPOConfig, run_dir: Path, envs: gym.vector.VectorEnv, ckpt: dict
 
     reset_envs(start)
     t_start = time.perf_counter()
-    iteration, saved = start, start if ckpt is not None else None
+    iteration, saved, pending = start, start if ckpt is not None else None, None
+    background = ThreadPoolExecutor(1, thread_name_prefix="ppo-update") if cfg.async_update else None
+
+    def finish(it: int, rollout, update: tuple[dict, float], t_iteration: float, steps: int) -> bool:
+        """Iteration ``it``'s log row, checkpoint and callback; False: stop."""
+        nonlocal saved
+        losses, update_s = update
+        t_done = time.perf_counter()
+        row = {"iteration": it, "env_steps": steps, **rollout.episodes, **losses,
+               "time_s": t_done - t_start, "sps": rollout.num_samples / (t_done - t_iteration),
+               "sim_s": rollout.sim_s, "policy_s": rollout.policy_s, "update_s": update_s}
+        log.write(row)
+        if cfg.checkpoint_every and it % cfg.checkpoint_every == 0:
+            checkpoint(it)
+            saved = it
+        return callback is None or callback(it, row) is not False
+
     try:
         for iteration in range(start + 1, cfg.total_iterations + 1):
             t_iteration = time.perf_counter()
-            rollout = collector.collect(learner, cfg.gamma, cfg.gae_lambda)
+            rollout = collector.collect(learner, cfg.gamma, cfg.gae_lambda)  # overlaps the pending update
+            if pending is not None:  # the previous iteration ends when its update does
+                future, *done = pending
+                pending = None
+                if not finish(done[0], done[1], future.result(), *done[2:]):
+                    iteration = done[0]
+                    break
             env_steps += rollout.num_samples
-            t_update = time.perf_counter()
-            losses = learner.update(rollout, iteration - 1)
-            t_done = time.perf_counter()
-            row = {"iteration": iteration, "env_steps": env_steps, **rollout.episodes, **losses,
-                   "time_s": time.perf_counter() - t_start, "sps": rollout.num_samples / (t_done - t_iteration),
-                   "sim_s": rollout.sim_s, "policy_s": rollout.policy_s, "update_s": t_done - t_update}
-            log.write(row)
-            if cfg.checkpoint_every and iteration % cfg.checkpoint_every == 0:
-                checkpoint(iteration)
-                saved = iteration
-            if callback is not None and callback(iteration, row) is False:
+            job = timed(learner.update_job(rollout, iteration - 1))
+            overlap = background is not None and iteration < cfg.total_iterations and not (
+                cfg.checkpoint_every and iteration % cfg.checkpoint_every == 0)  # a checkpoint needs no update running
+            if overlap:
+                learner.freeze_acting()  # the next rollout acts with the weights from before this update
+                # its period: from here (the update's start) to its end, the next rollout in between
+                pending = (background.submit(job), iteration, rollout, time.perf_counter(), env_steps)
+                continue
+            if not finish(iteration, rollout, job(), t_iteration, env_steps):
                 break
+            if background is not None:
+                learner.freeze_acting()
     except KeyboardInterrupt:
         how = (f"continue from its checkpoint of iteration {saved}: exocrutch train --resume {run_dir}"
                if saved is not None else "no checkpoint was written yet, so there is nothing to resume")
         raise TrainingInterrupted(f"training stopped in iteration {iteration} of {cfg.total_iterations}; "
                                   f"{how}") from None
     finally:
+        if background is not None:
+            background.shutdown(wait=True)  # an update still running finishes before the weights are saved
         log.close()
     if cfg.checkpoint_every and saved != iteration:  # a finished run can be resumed and extended
         checkpoint(iteration)
