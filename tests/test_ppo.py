@@ -353,13 +353,18 @@ def test_async_update_lags_one_iteration_deterministically(ref_run, tmp_path):
 
 
 def test_async_update_stops_on_callback_with_the_finished_iterations(tmp_path):
-    """A callback stop while the next rollout's update is pending keeps only the finished iterations."""
+    """A callback stop while the next rollout is already collected keeps only the finished iterations, writes no
+    checkpoint of the stop (the RNG and normalisers have moved on), and resumes from the last regular one
+    exactly."""
     run = tmp_path / "run"
-    train(small_cfg(async_update=True, checkpoint_every=0, total_iterations=6), run,
-          callback=lambda it, row: it < 3)
+    train(small_cfg(async_update=True), run, callback=lambda it, row: it < 3)
     r = rows(run)
     assert [int(x["iteration"]) for x in r] == [1, 2, 3] and int(r[-1]["env_steps"]) == 3 * 128
     assert load_policy(run).meta["iteration"] == 3
+    assert sorted(p.name for p in (run / "checkpoints").iterdir()) == ["ckpt_00000002.pt"]
+    train(small_cfg(async_update=True), run, resume=True)
+    train(small_cfg(async_update=True), tmp_path / "whole")
+    assert rows(run) == rows(tmp_path / "whole") and torch.equal(weights(run), weights(tmp_path / "whole"))
 
 
 def test_next_step_autoreset_env(tmp_path):

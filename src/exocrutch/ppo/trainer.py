@@ -336,6 +336,7 @@ def _train(cfg: PPOConfig, run_dir: Path, envs: gym.vector.VectorEnv, ckpt: dict
     reset_envs(start)
     t_start = time.perf_counter()
     iteration, saved, pending = start, start if ckpt is not None else None, None
+    saved_state_moved_on = False  # async stop: the RNG and normalisers have seen one more rollout
     background = ThreadPoolExecutor(1, thread_name_prefix="ppo-update") if cfg.async_update else None
 
     def finish(it: int, rollout, update: tuple[dict, float], t_iteration: float, steps: int) -> bool:
@@ -360,7 +361,7 @@ def _train(cfg: PPOConfig, run_dir: Path, envs: gym.vector.VectorEnv, ckpt: dict
                 future, *done = pending
                 pending = None
                 if not finish(done[0], done[1], future.result(), *done[2:]):
-                    iteration = done[0]
+                    iteration, saved_state_moved_on = done[0], True
                     break
             env_steps += rollout.num_samples
             job = timed(learner.update_job(rollout, iteration - 1))
@@ -384,7 +385,8 @@ def _train(cfg: PPOConfig, run_dir: Path, envs: gym.vector.VectorEnv, ckpt: dict
         if background is not None:
             background.shutdown(wait=True)  # an update still running finishes before the weights are saved
         log.close()
-    if cfg.checkpoint_every and saved != iteration:  # a finished run can be resumed and extended
+    # a finished run can be resumed and extended; after an async stop only from the last regular checkpoint
+    if cfg.checkpoint_every and saved != iteration and not saved_state_moved_on:
         checkpoint(iteration)
     meta = {"env_id": cfg.env_id, "iteration": iteration, "env_steps": env_steps, "config": cfg.to_dict()}
     return learner.policy(collector.action_low, collector.action_high, meta).save(run_dir / POLICY_FILE)
