@@ -166,6 +166,12 @@ def test_chatter_is_one_event():
     assert len(td) == 1 and len(lo) == 1 and 60 < td[0] < 90 and 190 < lo[0] < 240
     # a loaded start is no touchdown; a short flight between two contacts is merged away
     assert G.transitions(G.contact_phase([50] * 10 + [0] * 3 + [50] * 10, on, off, 5))[0].size == 0
+    # the drop onto the springs after a reset: a foot unloaded for its first 8 steps touches down at step 8,
+    # unless those steps are the settling time (then it was in stance from the start)
+    drop = [0] * 8 + [50] * 30 + [0] * 20 + [50] * 20
+    assert G.transitions(G.contact_phase(drop, on, off, 5))[0].tolist() == [8, 58]
+    assert G.transitions(G.contact_phase(drop, on, off, 5, settle_steps=20))[0].tolist() == [58]
+    assert G.transitions(G.contact_phase(drop, on, off, 5, settle_steps=20))[1].tolist() == [38]
     assert G.drop_short_runs([1, 1, 1, 0, 1, 1, 1, 1], 2).tolist() == [True] * 8
     assert G.hysteresis([0, 45, 30, 20, 10, 30, 45], on, off).tolist() == [False, True, True, True, False,
                                                                              False, True]

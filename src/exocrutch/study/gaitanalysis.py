@@ -7,7 +7,8 @@ curves. The four *supports* are the two feet (four spheres each) and the two cru
 
 * **events** (:func:`contact_phase`): a support is loaded once its load rises above ``touchdown_bw`` of body
   weight and unloaded once it falls below ``liftoff_bw`` (hysteresis); contact or flight shorter than
-  ``min_phase_s`` is merged into its neighbours, so chatter around a threshold is one event, not many.
+  ``min_phase_s`` is merged into its neighbours, so chatter around a threshold is one event, not many; no event
+  before ``settle_s``, while the body drops onto its springs after the reset.
 * **feet** (:func:`foot_metrics`): step length from the feet's placement positions at successive foot landings,
   stride length, cadence, stance / swing / double-support shares, swing clearance, foot slip.
 * **crutches** (:func:`crutch_metrics`): touchdowns per stride, tip placement relative to the pelvis and the feet,
@@ -67,6 +68,9 @@ class GaitCriteria:
     touchdown_bw: float = 0.05  # a support touches down when its load rises above this share of body weight ...
     liftoff_bw: float = 0.02  # ... and lifts off when it falls below this one (hysteresis)
     min_phase_s: float = 0.05  # s: contact or flight shorter than this is merged into its neighbours
+    #: s: the body drops onto its springs after the reset; a support's contact state at this time is taken as
+    #: its state from the start (no touchdown or lift-off before it)
+    settle_s: float = 0.2
     same_time_s: float = 0.10  # s: touchdowns of different supports this close are one landing
     slip_load: float = 10.0  # N: a contact sphere carrying more than this is pressed to the floor
     mid_swing: tuple[float, float] = (0.4, 0.6)  # part of each swing (share of its duration) for the clearance
@@ -167,10 +171,14 @@ def drop_short_runs(state, min_steps: int) -> np.ndarray:
         s[starts[k]:starts[k] + lengths[k]] = not values[k]
 
 
-def contact_phase(load, on: float, off: float, min_steps: int) -> np.ndarray:
+def contact_phase(load, on: float, off: float, min_steps: int, settle_steps: int = 0) -> np.ndarray:
     """Loaded (True) or not per step: :func:`hysteresis` between ``off`` and ``on``, then runs shorter than
-    ``min_steps`` merged away (:func:`drop_short_runs`)."""
-    return drop_short_runs(hysteresis(load, on, off), min_steps)
+    ``min_steps`` merged away (:func:`drop_short_runs`); the first ``settle_steps`` take the state at that step
+    (the drop onto the springs after the reset is no touchdown)."""
+    phase = drop_short_runs(hysteresis(load, on, off), min_steps)
+    if 0 < settle_steps < phase.size:
+        phase[:settle_steps] = phase[settle_steps]
+    return phase
 
 
 def transitions(phase) -> tuple[np.ndarray, np.ndarray]:
@@ -405,8 +413,9 @@ def analyse(tr, criteria: GaitCriteria | None = None) -> GaitAnalysis:
         raise ValueError("the trajectory has no contact_load / contact_position (record it with study.rollout)")
     loads = support_loads(tr)
     min_steps = max(1, int(round(c.min_phase_s / tr.dt)))
-    phases = {s: contact_phase(loads[s], c.touchdown_bw * tr.body_weight, c.liftoff_bw * tr.body_weight, min_steps)
-              for s in SUPPORTS}
+    settle = int(round(c.settle_s / tr.dt))
+    phases = {s: contact_phase(loads[s], c.touchdown_bw * tr.body_weight, c.liftoff_bw * tr.body_weight, min_steps,
+                               settle) for s in SUPPORTS}
     events = {s: transitions(p) for s, p in phases.items()}
     touchdowns = {s: e[0] for s, e in events.items()}
     metrics = foot_metrics(tr, phases, touchdowns, c)
