@@ -52,13 +52,14 @@ def plot(runs: dict[str, Path], path: Path) -> None:
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4))
     for label, run in runs.items():
         rows = read_progress(run)
-        steps = [r["env_steps"] / 1e6 for r in rows]
-        ax.plot(steps, [r["ep_return_mean"] for r in rows], label=label, lw=1)
+        ended = [r for r in rows if not math.isnan(r["ep_return_mean"])]  # iterations in which episodes ended
+        ax.plot([r["env_steps"] / 1e6 for r in ended], [r["ep_return_mean"] for r in ended], label=label, lw=1)
         s = summary(run)
         if s["checks"]:
             bx.plot([c[3] / 1e6 for c in s["checks"]], [c[1] for c in s["checks"]],
                     marker="o", label=label)
-    ax.set(xlabel="env steps (M)", ylabel="mean episode return", title="training return")
+    ax.set(xlabel="env steps (M)", ylabel="mean return of the episodes that ended",
+           title="training return (2000-step episodes end rarely once it walks)")
     bx.set(xlabel="env steps (M)", ylabel="validation episodes passing the gait verdict", ylim=(-0.2, 5.2),
            title="gait verdict of each checkpoint (exocrutch select)")
     ax.legend()
