@@ -89,15 +89,12 @@ class Learner:
         self.np_params = {k: v.numpy().copy() for k, v in views(self.params.data, self.spec).items()}
 
     # ------------------------------------------------------------------------------------ update
-    def update(self, rollout: Rollout, iterations_done: int) -> dict[str, float]:
-        """``update_epochs`` passes of minibatch clipped-PPO steps over the rollout's valid samples (Table II:
-        K epochs, minibatch L); returns progress.csv's loss columns."""
-        return self.update_job(rollout, iterations_done)()
-
     def update_job(self, rollout: Rollout, iterations_done: int) -> Callable[[], dict[str, float]]:
-        """:meth:`update` in two halves: this one now (learning rate, entropy coefficient, minibatch order from the
-        RNG), the returned function later, possibly in another thread (it touches only the weights, Adam and the
-        samples, never the RNG or the normalisers, so acting may go on meanwhile)."""
+        """The update: ``update_epochs`` passes of minibatch clipped-PPO steps over the rollout's valid samples
+        (Table II: K epochs, minibatch L), in two halves.  This call does what draws from the RNG or sets the
+        schedule (learning rate, entropy coefficient, minibatch order); the returned function runs the steps and
+        returns progress.csv's loss columns, possibly in another thread (it touches only the weights, Adam and
+        the samples, never the RNG or the normalisers, so acting may go on meanwhile)."""
         cfg = self.cfg
         lr = learning_rate(cfg, iterations_done)
         self.optimizer.param_groups[0]["lr"] = lr

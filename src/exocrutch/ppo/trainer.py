@@ -1,7 +1,7 @@
 """PPO training loop (paper §II-D; CleanRL ppo_continuous_action.py's shape, SB3's split).
 
 One *iteration* = :meth:`RolloutCollector.collect` (``num_envs * num_steps`` transitions with the current
-policy, then GAE) and :meth:`Learner.update` (``update_epochs`` passes of ``minibatch_size`` clipped-PPO steps).
+policy, then GAE) and :meth:`Learner.update_job` (``update_epochs`` passes of ``minibatch_size`` clipped-PPO steps).
 The paper's "8000 iterations" count these.  :class:`RunLog` writes everything a run logs.
 
 Exact resume: environments cannot in general be serialised, so at every checkpoint iteration
@@ -358,10 +358,10 @@ def _train(cfg: PPOConfig, run_dir: Path, envs: gym.vector.VectorEnv, ckpt: dict
             t_iteration = time.perf_counter()
             rollout = collector.collect(learner, cfg.gamma, cfg.gae_lambda)  # overlaps the pending update
             if pending is not None:  # the previous iteration ends when its update does
-                future, *done = pending
+                future, prev, prev_rollout, t_prev, prev_steps = pending
                 pending = None
-                if not finish(done[0], done[1], future.result(), *done[2:]):
-                    iteration, saved_state_moved_on = done[0], True
+                if not finish(prev, prev_rollout, future.result(), t_prev, prev_steps):
+                    iteration, saved_state_moved_on = prev, True
                     break
             env_steps += rollout.num_samples
             job = timed(learner.update_job(rollout, iteration - 1))
