@@ -68,7 +68,7 @@ def _q(**kw):
                 crutch_displacement_r=np.array([0.004]), crutch_displacement_l=np.array([0.0]),
                 hip_flexion_r=np.array([0.3]), hip_flexion_l=np.array([0.3]),
                 imitation_error=np.array([0.0]), end_effector_error=np.array([0.0]), support_match=np.array([0.0]),
-                foot_slip_speed=np.array([0.0]), swing_clearance_shortfall=np.array([0.0]))
+                foot_support_match=np.array([0.0]), foot_slip_speed=np.array([0.0]), swing_clearance_shortfall=np.array([0.0]))
     base.update({k: np.array([v], float) for k, v in kw.items()})
     return base
 
@@ -106,6 +106,8 @@ def test_reward_terms_against_hand_computed_values():
     assert t["imitation"][0] == pytest.approx(5 * np.exp(-0.04 / 0.2**2))
     assert t["end_effector"][0] == pytest.approx(5 * np.exp(-0.001 / 0.05**2))
     assert t["support"][0] == pytest.approx(8 * 0.75)
+    feet = EnvConfig.from_preset("gait", w_foot_support=6)  # the feet's share, on top of the four's
+    assert R.reward_terms(_q(foot_support_match=0.5), zero, feet)["foot_support"][0] == pytest.approx(6 * 0.5)
     # eq. 15 as printed (linear) is one config value away; the baseline is w = 0
     lin = EnvConfig(crutch_force_exponent=1)
     assert R.reward_terms(_q(), zero, lin)["crutch_reaction_force"][0] == pytest.approx(-4e4 * 0.004)

@@ -122,6 +122,11 @@ def test_support_match_counts_supports_loaded_as_scheduled():
     assert sim.quantities()["support_match"][0] == 1.0
     qp[0, springs[8]] = 0.004  # the swinging crutch loaded: one of four supports off schedule
     assert sim.quantities()["support_match"][0] == 0.75
+    assert sim.quantities()["foot_support_match"][0] == 1.0  # a crutch off schedule: the feet still on it
+    qp[0, springs[:4]] = 0.0  # the right foot (stance) unloaded as well: one of the two feet off
+    q = sim.quantities()
+    assert q["support_match"][0] == 0.5 and q["foot_support_match"][0] == 0.5
+    qp[0, springs[:4]] = 0.005
     qp[0, springs[8]] = 0.0
     qp[0, springs[9]] = 0.0008  # the planted crutch only touching (20 N, under 5 % of body weight): not planted
     load = 0.0008 * sim.idx.spring_stiffness[9]

@@ -284,7 +284,7 @@ class Sim:
         if self.ref is None:
             zero = np.zeros(self.n)
             return {"phase": zero, "imitation_error": zero, "end_effector_error": zero, "support_match": zero,
-                    "foot_slip_speed": zero, "swing_clearance_shortfall": zero}
+                    "foot_support_match": zero, "foot_slip_speed": zero, "swing_clearance_shortfall": zero}
         q_ref = self.ref.joints_at(self.phase)
         error = np.mean((qp[:, self.idx.joint_qpos] - q_ref) ** 2, axis=1)
         places = np.sum((self.support_places - self.ref.points_at(self.phase)) ** 2, axis=2).mean(axis=1)
@@ -292,7 +292,7 @@ class Sim:
         loads = np.stack([forces[:, 0:4].sum(1), forces[:, 4:8].sum(1), forces[:, 8], forces[:, 9]], axis=1)
         stance = in_stance(self.phase)  # planted: above the stance threshold; in swing: below the unloaded one
         planted = loads > self.cfg.support_stance_bw * self.body_weight
-        match = np.mean(np.where(stance, planted, loads <= threshold), axis=1)
+        on_schedule = np.where(stance, planted, loads <= threshold)  # (N, 4) in SUPPORTS order: feet first
         # floor speed of the foot spheres that are pressed down (legged_gym's feet slip)
         pressed = forces[:, :8] > threshold
         speed = np.linalg.norm(self.foot_sphere_xy - self.foot_sphere_xy_before, axis=2) / self.dt
@@ -300,7 +300,8 @@ class Sim:
         # a foot on the floor sinks a few mm into its springs: heights below 0 count as 0 (no shortfall in stance)
         shortfall = np.maximum(wanted - np.maximum(self.sole_height, 0.0), 0.0).sum(axis=1)
         return {"phase": self.phase.copy(), "imitation_error": error, "end_effector_error": places,
-                "support_match": match, "foot_slip_speed": np.sum(pressed * speed, axis=1),
+                "support_match": on_schedule.mean(axis=1), "foot_support_match": on_schedule[:, :2].mean(axis=1),
+                "foot_slip_speed": np.sum(pressed * speed, axis=1),
                 "swing_clearance_shortfall": shortfall}
 
     def quantities(self) -> dict:

@@ -104,6 +104,12 @@ def r_support(support_match):
     return support_match
 
 
+def r_foot_support(foot_support_match):
+    """Beyond the paper: ``r_support``'s share over the two feet only, so that a preset can ask harder for a
+    foot loaded through its stance (and unloaded in its swing) without asking the crutches harder too."""
+    return foot_support_match
+
+
 def unweighted_terms(quantities: dict, action, cfg) -> dict:
     """Each term of eq. 18 without its weight, from the ``quantities`` (see ``core.Sim.quantities``) and the
     normalised action; ``cfg`` is an ``EnvConfig`` (targets and thresholds)."""
@@ -124,6 +130,7 @@ def unweighted_terms(quantities: dict, action, cfg) -> dict:
         "support": r_support(quantities["support_match"]),
         "foot_slip": r_foot_slip(quantities["foot_slip_speed"]),
         "swing_clearance": r_swing_clearance(quantities["swing_clearance_shortfall"]),
+        "foot_support": r_foot_support(quantities["foot_support_match"]),
     }
 
 
