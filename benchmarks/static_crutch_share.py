@@ -1,0 +1,101 @@
+"""The least crutch load a quasi-static balance needs along the `gait` preset's reference cycle.
+
+At each phase of the reference four-point gait (the model posed kinematically on it, pelvis fixed), the body
+weight must be carried by the supports the reference has on the ground: the eight foot spheres of the stance
+feet and the crutch tips in their stance, each pushing up (>= 0), with the centre of mass over the centre of
+pressure (force and the two horizontal moments balanced). The share the crutches must carry at the least is a
+bounded least-squares problem (``scipy.optimize.lsq_linear``): minimise the crutch forces' squares (eq. 15's
+d_r² + d_l², as F = k d) subject to that balance. Dynamics (accelerations, the arms' grip) are ignored, so this
+is the share that the geometry alone asks of the crutches; a policy can only go below it by moving its centre
+of mass off the reference.
+
+    python benchmarks/static_crutch_share.py [--lateral 0.05,0.15,0.25] [--phases 200]
+
+Prints, per crutch-tip lateral offset (``EnvConfig.crutch_tip_lateral``), the minimum crutch load as % body
+weight: mean over the cycle, mean over the feet's swings (one foot and two crutches on the ground) and peak.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import mujoco
+import numpy as np
+from scipy.optimize import lsq_linear
+
+from exocrutch.envs.config import EnvConfig
+from exocrutch.envs.core import compiled_model, reference_gait
+from exocrutch.envs.reference import SUPPORTS, in_stance
+from exocrutch.model import JOINTS
+
+FOOT_SPHERES = ("heel_med", "heel_lat", "ball_med", "ball_lat")
+#: the balance rows outweigh the objective by this factor (equality constraints as heavy least-squares rows)
+BALANCE_WEIGHT = 1e4
+#: a small cost on the foot forces makes the split among a foot's four spheres unique
+FOOT_REGULARISER = 1e-3
+
+
+def support_points(model) -> list[list[int]]:
+    """Geom ids of each support's contact points, in ``SUPPORTS`` order (four spheres per foot, one tip)."""
+    out = []
+    for s in SUPPORTS:
+        names = [f"{s}_{p}" for p in FOOT_SPHERES] if s.startswith("foot") else [s]
+        out.append([model.geom(n).id for n in names])
+    return out
+
+
+def least_crutch_share(points_xy: np.ndarray, is_crutch: np.ndarray, com_xy: np.ndarray) -> float:
+    """Least total crutch force / body weight with which ``points_xy`` (M, 2) balance a unit weight at
+    ``com_xy``: forces f >= 0, Σf = 1, Σ f·p = com, minimising Σ_crutch f²."""
+    balance = np.vstack([np.ones(len(points_xy)), points_xy.T])  # (3, M)
+    target = np.r_[1.0, com_xy]
+    cost = np.diag(np.where(is_crutch, 1.0, FOOT_REGULARISER))
+    a = np.vstack([BALANCE_WEIGHT * balance, cost])
+    b = np.r_[BALANCE_WEIGHT * target, np.zeros(len(points_xy))]
+    res = lsq_linear(a, b, bounds=(0.0, np.inf))
+    residual = np.abs(balance @ res.x - target).max()
+    if residual > 1e-3:  # the centre of mass is outside the support polygon: no static balance
+        return float("nan")
+    return float(res.x[is_crutch].sum())
+
+
+def cycle_shares(lateral: float, phases: int) -> tuple[np.ndarray, np.ndarray]:
+    """Least crutch share at ``phases`` phases of the reference, and whether a foot swings there."""
+    cfg = EnvConfig.from_preset("gait", crutch_tip_lateral=lateral)
+    model, ref = compiled_model(cfg), reference_gait(cfg)
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("stand").id)
+    joint_qpos = [model.joint(n).qposadr[0] for n in JOINTS]
+    groups = support_points(model)
+    p = np.arange(phases) / phases
+    stance = in_stance(p)
+    shares = np.zeros(phases)
+    for k in range(phases):
+        data.qpos[2], data.qpos[3:7] = ref.root_height, ref.root_quat
+        data.qpos[joint_qpos] = ref.joints_at(p[k : k + 1])[0]
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        ids = [g for s, grp in enumerate(groups) if stance[k, s] for g in grp]
+        crutch = np.array([model.geom(g).name.startswith("crutch") for g in ids])
+        shares[k] = least_crutch_share(data.geom_xpos[ids, :2], crutch, data.subtree_com[0, :2])
+    return shares, ~stance[:, :2].all(axis=1)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--lateral", default="0.05,0.15,0.25", help="crutch-tip lateral offsets [m], comma-separated")
+    ap.add_argument("--phases", type=int, default=200)
+    args = ap.parse_args()
+    print("| crutch tips beside the feet | least crutch load, cycle mean (% BW) | in the feet's swings | peak | "
+          "phases without static balance |")
+    print("|---|---:|---:|---:|---:|")
+    for lateral in (float(x) for x in args.lateral.split(",")):
+        shares, foot_swing = cycle_shares(lateral, args.phases)
+        ok = ~np.isnan(shares)
+        print(f"| {100 * lateral:.0f} cm | {100 * np.mean(shares[ok]):.1f} | "
+              f"{100 * np.mean(shares[ok & foot_swing]):.1f} | {100 * np.max(shares[ok]):.1f} | "
+              f"{np.sum(~ok)} of {args.phases} |")
+
+
+if __name__ == "__main__":
+    main()
