@@ -9,10 +9,13 @@ d_r² + d_l², as F = k d) subject to that balance. Dynamics (accelerations, the
 is the share that the geometry alone asks of the crutches; a policy can only go below it by moving its centre
 of mass off the reference.
 
-    python benchmarks/static_crutch_share.py [--lateral 0.05,0.15,0.25] [--phases 200]
+    python benchmarks/static_crutch_share.py [--lateral 0.05,0.15,0.25] [--phases 200] [--runs RUN...]
 
 Prints, per crutch-tip lateral offset (``EnvConfig.crutch_tip_lateral``), the minimum crutch load as % body
 weight: mean over the cycle, mean over the feet's swings (one foot and two crutches on the ground) and peak.
+With ``--runs`` (run folders with policy.pt, on the `gait` preset's 15 cm tips), each policy's measured crutch
+load over one evaluation episode (reset seed 10000), per quarter of the gait cycle (which support the reference
+swings), beside the static least share of that quarter.
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ from scipy.optimize import lsq_linear
 
 from exocrutch.envs.config import EnvConfig
 from exocrutch.envs.core import compiled_model, reference_gait
-from exocrutch.envs.reference import SUPPORTS, in_stance
+from exocrutch.envs.reference import SUPPORTS, SWING_START, in_stance
 from exocrutch.model import JOINTS
 
 FOOT_SPHERES = ("heel_med", "heel_lat", "ball_med", "ball_lat")
@@ -81,10 +84,50 @@ def cycle_shares(lateral: float, phases: int) -> tuple[np.ndarray, np.ndarray]:
     return shares, ~stance[:, :2].all(axis=1)
 
 
+def quarter_of(phase: np.ndarray) -> np.ndarray:
+    """Index into ``QUARTERS`` of the support that the reference swings at ``phase``."""
+    return np.floor((np.asarray(phase) % 1.0) * 4).astype(int)
+
+
+#: the support swinging in each quarter of the cycle, in phase order
+QUARTERS = tuple(sorted(SWING_START, key=SWING_START.get))
+
+
+def measured_by_quarter(run_dir: str, seed: int = 10000, steps: int = 2000) -> np.ndarray:
+    """A policy's mean crutch load (share of body weight) in each quarter of its gait clock, one episode."""
+    from exocrutch.ppo import load_policy
+    from exocrutch.study.evaluate import make_eval_env
+
+    policy, env = load_policy(f"{run_dir}/policy.pt"), make_eval_env(run_dir, steps)
+    obs, _ = env.reset(seed=seed)
+    sim, phase, load = env.unwrapped.sim, [], []
+    for _ in range(steps):
+        phase.append(float(sim.phase[0]))  # the phase the action is taken at
+        obs, _, term, trunc, info = env.step(policy.act(np.asarray(obs), deterministic=True))
+        load.append((info["crutch_force_r"] + info["crutch_force_l"]) / sim.body_weight)
+        if term or trunc:
+            break
+    env.close()
+    q, load = quarter_of(np.array(phase)), np.array(load)
+    return np.array([load[q == i].mean() for i in range(4)])
+
+
+def compare_runs(runs: list[str], phases: int) -> None:
+    shares, _ = cycle_shares(EnvConfig.from_preset("gait").crutch_tip_lateral, phases)
+    floor = [np.nanmean(shares[quarter_of(np.arange(phases) / phases) == i]) for i in range(4)]
+    print("\n| crutch load by quarter (% BW) | " + " | ".join(f"{s} swings" for s in QUARTERS) + " | mean |")
+    print("|---|" + "---:|" * 5)
+    print("| static least share | " + " | ".join(f"{100 * f:.1f}" for f in floor) + f" | {100 * np.mean(floor):.1f} |")
+    for r in runs:
+        m = measured_by_quarter(r)
+        print(f"| {r} | " + " | ".join(f"{100 * x:.1f}" for x in m) + f" | {100 * np.mean(m):.1f} |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--lateral", default="0.05,0.15,0.25", help="crutch-tip lateral offsets [m], comma-separated")
     ap.add_argument("--phases", type=int, default=200)
+    ap.add_argument("--runs", nargs="*", default=[], help="run folders whose policies' crutch load to compare")
     args = ap.parse_args()
     print("| crutch tips beside the feet | least crutch load, cycle mean (% BW) | in the feet's swings | peak | "
           "phases without static balance |")
@@ -95,6 +138,8 @@ def main() -> None:
         print(f"| {100 * lateral:.0f} cm | {100 * np.mean(shares[ok]):.1f} | "
               f"{100 * np.mean(shares[ok & foot_swing]):.1f} | {100 * np.max(shares[ok]):.1f} | "
               f"{np.sum(~ok)} of {args.phases} |")
+    if args.runs:
+        compare_runs(args.runs, args.phases)
 
 
 if __name__ == "__main__":
