@@ -9,13 +9,14 @@ d_r² + d_l², as F = k d) subject to that balance. Dynamics (accelerations, the
 is the share that the geometry alone asks of the crutches; a policy can only go below it by moving its centre
 of mass off the reference.
 
-    python benchmarks/static_crutch_share.py [--lateral 0.05,0.15,0.25] [--phases 200] [--runs RUN...]
+    python benchmarks/static_crutch_share.py [--lateral 0.05,0.15,0.25] [--phases 200] [--runs RUN...] [--crutch-rise H]
 
 Prints, per crutch-tip lateral offset (``EnvConfig.crutch_tip_lateral``), the minimum crutch load as % body
 weight: mean over the cycle, mean over the feet's swings (one foot and two crutches on the ground) and peak.
 With ``--runs`` (run folders with policy.pt, on the `gait` preset's 15 cm tips), each policy's measured crutch
 load over one evaluation episode (reset seed 10000), per quarter of the gait cycle (which support the reference
-swings), beside the static least share of that quarter.
+swings), beside the static least share of that quarter; with ``--crutch-rise H`` also with the reference's
+planted crutch tips H metres above the floor (``EnvConfig.crutch_rise``).
 """
 
 from __future__ import annotations
@@ -93,12 +94,13 @@ def quarter_of(phase: np.ndarray) -> np.ndarray:
 QUARTERS = tuple(sorted(SWING_START, key=SWING_START.get))
 
 
-def measured_by_quarter(run_dir: str, seed: int = 10000, steps: int = 2000) -> np.ndarray:
-    """A policy's mean crutch load (share of body weight) in each quarter of its gait clock, one episode."""
+def measured_by_quarter(run_dir: str, seed: int = 10000, steps: int = 2000, **env_kwargs) -> np.ndarray:
+    """A policy's mean crutch load (share of body weight) in each quarter of its gait clock, one episode, in its
+    run's environment with ``env_kwargs`` changed."""
     from exocrutch.ppo import load_policy
     from exocrutch.study.evaluate import make_eval_env
 
-    policy, env = load_policy(f"{run_dir}/policy.pt"), make_eval_env(run_dir, steps)
+    policy, env = load_policy(f"{run_dir}/policy.pt"), make_eval_env(run_dir, steps, **env_kwargs)
     obs, _ = env.reset(seed=seed)
     sim, phase, load = env.unwrapped.sim, [], []
     for _ in range(steps):
@@ -112,7 +114,7 @@ def measured_by_quarter(run_dir: str, seed: int = 10000, steps: int = 2000) -> n
     return np.array([load[q == i].mean() for i in range(4)])
 
 
-def compare_runs(runs: list[str], phases: int) -> None:
+def compare_runs(runs: list[str], phases: int, crutch_rise: float | None) -> None:
     shares, _ = cycle_shares(EnvConfig.from_preset("gait").crutch_tip_lateral, phases)
     floor = [np.nanmean(shares[quarter_of(np.arange(phases) / phases) == i]) for i in range(4)]
     print("\n| crutch load by quarter (% BW) | " + " | ".join(f"{s} swings" for s in QUARTERS) + " | mean |")
@@ -121,6 +123,10 @@ def compare_runs(runs: list[str], phases: int) -> None:
     for r in runs:
         m = measured_by_quarter(r)
         print(f"| {r} | " + " | ".join(f"{100 * x:.1f}" for x in m) + f" | {100 * np.mean(m):.1f} |")
+        if crutch_rise is not None:  # the same policy with the planted tips raised in the reference
+            m = measured_by_quarter(r, crutch_rise=crutch_rise)
+            print(f"| {r}, tips {1000 * crutch_rise:g} mm up | " + " | ".join(f"{100 * x:.1f}" for x in m)
+                  + f" | {100 * np.mean(m):.1f} |")
 
 
 def main() -> None:
@@ -128,6 +134,8 @@ def main() -> None:
     ap.add_argument("--lateral", default="0.05,0.15,0.25", help="crutch-tip lateral offsets [m], comma-separated")
     ap.add_argument("--phases", type=int, default=200)
     ap.add_argument("--runs", nargs="*", default=[], help="run folders whose policies' crutch load to compare")
+    ap.add_argument("--crutch-rise", type=float, default=None,
+                    help="with --runs: also run each policy with the reference's planted tips this high [m]")
     args = ap.parse_args()
     print("| crutch tips beside the feet | least crutch load, cycle mean (% BW) | in the feet's swings | peak | "
           "phases without static balance |")
@@ -139,7 +147,7 @@ def main() -> None:
               f"{100 * np.mean(shares[ok & foot_swing]):.1f} | {100 * np.max(shares[ok]):.1f} | "
               f"{np.sum(~ok)} of {args.phases} |")
     if args.runs:
-        compare_runs(args.runs, args.phases)
+        compare_runs(args.runs, args.phases, args.crutch_rise)
 
 
 if __name__ == "__main__":

@@ -55,6 +55,18 @@ def test_reference_puts_stance_supports_on_the_floor_and_lifts_the_swinging_one(
     assert _support_points(model, ref, 0.125)["crutch_r"][1] == pytest.approx(cfg.crutch_lift, abs=5e-3)
 
 
+def test_crutch_rise_lifts_the_planted_tips_only():
+    """``crutch_rise`` leaves a planted crutch tip that far above the floor; the stance feet stay on it."""
+    cfg = EnvConfig.from_preset("gait", crutch_rise=0.003)
+    ref, model = reference_gait(cfg), compiled_model(cfg)
+    for phase in (0.35, 0.6, 0.85):  # the right crutch is planted at all three, the left at 0.35 and 0.85
+        pts = _support_points(model, ref, phase)
+        assert pts["crutch_r"][1] == pytest.approx(0.003, abs=5e-4), phase
+        stance_foot = "foot_l" if phase == 0.85 else "foot_r"
+        assert abs(pts[stance_foot][1]) < 5e-4, phase
+    assert _support_points(model, ref, 0.35)["crutch_l"][1] == pytest.approx(0.003, abs=5e-4)
+
+
 def test_reference_steps_forward_by_one_stride_per_cycle(gait):
     cfg, ref, model = gait
     # a foot's place relative to the pelvis at touchdown and at lift-off differ by 0.75 of a stride (the pelvis

@@ -86,6 +86,10 @@ class EnvConfig:
     #: m; the feet's mean place relative to the standing pose: behind it, the CoM is inside the triangle of the
     #: stance foot and the crutch tips when the other foot lifts
     foot_shift: float = -0.06
+    #: m; the crutch tips' height above the floor in their stance, in the reference (0: on the floor, springs
+    #: uncompressed, as the feet). A probe of whether the feet's sink under load presses the planted tips into
+    #: their springs (docs/paper.md, "frontal plane": it hardly does; the arms' PD is compliant)
+    crutch_rise: float = 0.0
     reference_state_init: bool = True  # reset at a random phase of the reference (DeepMimic's RSI)
     #: with a reference: the observation ends with sin, cos of the gait phase (False: the policy must infer
     #: the phase from the body's state; for the ablation)

@@ -41,7 +41,7 @@ def compiled_model(cfg: EnvConfig) -> mujoco.MjModel:
 
 #: the EnvConfig fields the reference gait depends on (besides the model)
 REFERENCE_FIELDS = ("reference", "step_length", "desired_velocity", "foot_lift", "crutch_lift", "pelvis_drop",
-                    "crutch_shift", "foot_shift")
+                    "crutch_shift", "foot_shift", "crutch_rise")
 
 
 @functools.lru_cache(maxsize=8)

@@ -184,8 +184,8 @@ def build_reference(model: mujoco.MjModel, cfg, samples: int = 200) -> GaitRefer
     q = _solve(model, data, lowered, {s: root[:3] + p for s, p in stand.items()}, q, joint_qpos, joint_dof,
                iters=300)
     root[2] -= cfg.pelvis_drop
-    for s in SUPPORTS:  # targets are relative to the pelvis; the supports stay on the floor
-        stand[s][2] += cfg.pelvis_drop
+    for s in SUPPORTS:  # targets are relative to the pelvis; the supports stay on the floor (tips: crutch_rise)
+        stand[s][2] += cfg.pelvis_drop + (cfg.crutch_rise if s.startswith("crutch") else 0.0)
     stride = 2.0 * cfg.step_length
     period = stride / cfg.desired_velocity
     phases = np.arange(samples) / samples
