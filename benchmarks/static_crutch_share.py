@@ -22,6 +22,7 @@ planted crutch tips H metres above the floor (``EnvConfig.crutch_rise``).
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -137,10 +138,17 @@ def main() -> None:
     ap.add_argument("--crutch-rise", type=float, default=None,
                     help="with --runs: also run each policy with the reference's planted tips this high [m]")
     args = ap.parse_args()
+    try:
+        laterals = [float(x) for x in args.lateral.split(",")]
+    except ValueError:
+        ap.error(f"--lateral {args.lateral!r}: give offsets in metres, comma-separated, e.g. 0.05,0.15")
+    missing = [r for r in args.runs if not Path(r, "policy.pt").is_file()]
+    if missing:
+        ap.error(f"--runs {missing[0]}: no policy.pt there (a run folder after exocrutch select, or train)")
     print("| crutch tips beside the feet | least crutch load, cycle mean (% BW) | in the feet's swings | peak | "
           "phases without static balance |")
     print("|---|---:|---:|---:|---:|")
-    for lateral in (float(x) for x in args.lateral.split(",")):
+    for lateral in laterals:
         shares, foot_swing = cycle_shares(lateral, args.phases)
         ok = ~np.isnan(shares)
         print(f"| {100 * lateral:.0f} cm | {100 * np.mean(shares[ok]):.1f} | "
