@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# Train, choose and evaluate a trial version of the `gait` preset, baseline and w = 4e4 x seeds 0-4, two runs at
+# a time (one per core). Resumable: a run with selection.json is skipped, one with checkpoints resumed; a file
+# runs/PAUSE holds the next run back. Usage: bash results/trials/queue.sh v12|v13
+#   v12: v10 + foot_support 6 (the support term raised for the feet only: each foot's share 2 -> 5, the
+#        crutches' 2 as in v10)
+#   v13: v12 + crutch tips 25 cm beside the feet (15 in v10-v12); stopped after seeds 0-1
+set -uo pipefail
+cd "$(dirname "$0")/../.."
+X=.venv/bin/exocrutch
+case "${1:-}" in
+  v12) SET=(--set env_kwargs.w_foot_support=6) ;;
+  v13) SET=(--set env_kwargs.w_foot_support=6 --set env_kwargs.crutch_tip_lateral=0.25) ;;
+  *) echo "usage: bash results/trials/queue.sh v12|v13 (got '${1:-}')" >&2; exit 2 ;;
+esac
+V=$1
+job() { w=$1; s=$2; d=runs/$V/w$w-s$s
+  [ -f $d/selection.json ] && return 0
+  while [ -f runs/PAUSE ]; do sleep 10; done
+  if [ ! -f $d/policy.pt ]; then
+    if ls $d/checkpoints/ckpt_*.pt > /dev/null 2>&1; then $X train --resume $d >> $d.log 2>&1
+    else rm -rf $d; $X train --preset gait --w-crutch $w --seed $s --run-dir $d --set progress_bar=false \
+           "${SET[@]}" > $d.log 2>&1; fi
+  fi
+  $X select $d > runs/$V/sel-w$w-s$s.log 2>&1 && $X evaluate $d > runs/$V/eval-w$w-s$s.log 2>&1
+  echo "$(date +%T) finished $d rc=$?"; }
+lane() { w=$1; for s in 0 1 2 3 4; do job $w $s; done; }
+mkdir -p runs/$V
+lane 0 & lane 40000 & wait; echo done $(date)
