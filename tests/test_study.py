@@ -9,6 +9,8 @@ import textwrap
 import numpy as np
 import pytest
 
+from exocrutch.envs.config import TERMS
+
 from exocrutch.study import evaluate as E
 from exocrutch.study import plots as P
 from exocrutch.study import sweep as S
@@ -113,6 +115,10 @@ def test_rollout_matches_env_reward():
     env_cost = -np.mean(tr.extra["reward_crutch_reaction_force"]) * 4e4 / 1e4
     assert E.crutch_cost(tr.crutch_displacement_r, tr.crutch_displacement_l) == pytest.approx(env_cost)
     assert np.abs(tr.joint_velocity).sum() > 0 and tr.body_weight == pytest.approx(env.sim.body_weight)
+    m = E.episode_metrics(tr)  # each term's episode sum, and together they are the episode's return (eq. 18)
+    shares = {k: v for k, v in m.items() if k.startswith("return_")}
+    assert len(shares) == len(TERMS) and m["return_dont_fall"] == pytest.approx(5.0 * 60)
+    assert sum(shares.values()) == pytest.approx(m["episode_return"]) and m["return_crutch_reaction_force"] < 0
 
 
 # =============================================================================================
@@ -293,7 +299,8 @@ def test_evaluate_table_plot_report(local_sweep, tmp_path):
         T.make_table(root, progress=False, weights=[5e4])
 
     figs = P.make_plots(root, tmp_path)
-    assert [f.name for f in figs] == ["fig4_returns.png", "crutch_training.png", "weight_tradeoff.png"]
+    assert [f.name for f in figs] == ["fig4_returns.png", "crutch_training.png", "reward_terms.png",
+                                   "weight_tradeoff.png"]
     import imageio.v3 as iio
     for f in figs:
         assert iio.imread(f).ndim == 3
@@ -301,8 +308,8 @@ def test_evaluate_table_plot_report(local_sweep, tmp_path):
     from exocrutch.study import make_report
     out = make_report(root, tmp_path / "r.html", render=False, progress=False, **EVAL)
     page = out.read_text()
-    # Fig. 4, the crutch figure, the trade-off, the footfall diagram and the gait-cycle angles (no strip)
-    assert page.count("data:image/png;base64,") == 5 and "Table V" in page and "total_iterations" in page
+    # Fig. 4, the crutch and reward-term figures, the trade-off, the footfall diagram, the gait-cycle angles
+    assert page.count("data:image/png;base64,") == 6 and "term by term" in page and "Table V" in page and "total_iterations" in page
     assert "What the crutch weight costs" in page
     assert "0 of 4 analysed policies walk with a crutch gait" in page and "Footfall" in page
     assert "src=\"http" not in page and "No crutch loss" in page

@@ -212,6 +212,9 @@ def episode_metrics(tr: Trajectory, weight: float = EVALUATION_CRUTCH_WEIGHT) ->
     }
     if "reward" in tr.extra:  # the return under the run's own (training) reward
         m["episode_return"] = float(np.sum(tr.extra["reward"]))
+    for k, v in tr.extra.items():  # each weighted term's share of that return (eq. 18: they sum to it)
+        if k.startswith("reward_"):
+            m["return_" + k[len("reward_"):]] = float(np.sum(v))
     return m
 
 
@@ -284,7 +287,8 @@ def rollout(policy, env, seed: int, max_steps: int = EPISODE_STEPS, frame_every:
     keys = ("x_velocity", "x_position", "y_position", "trunk_pitch", "crutch_displacement_r",
             "crutch_displacement_l", "crutch_force_r", "crutch_force_l", "foot_force_r", "foot_force_l")
     rec: dict[str, list] = {k: [] for k in keys}
-    tau, omega, rew, rew_crutch = [], [], [], []
+    tau, omega, rew = [], [], []
+    terms: dict[str, list] = {}
     kinematics, contact = ContactKinematics(sim.model), []
     terminated = False
     for t in range(max_steps):
@@ -293,7 +297,9 @@ def rollout(policy, env, seed: int, max_steps: int = EPISODE_STEPS, frame_every:
         for k in keys:
             rec[k].append(info[k])
         rew.append(float(_r))
-        rew_crutch.append(float(info.get("reward_crutch_reaction_force", np.nan)))
+        for k, v in info.items():
+            if k.startswith("reward_"):
+                terms.setdefault(k, []).append(float(v))
         tau.append(info["actuator_torque"])
         omega.append(info["joint_velocity"])
         contact.append(kinematics.read(sim.state[0]))
@@ -312,7 +318,7 @@ def rollout(policy, env, seed: int, max_steps: int = EPISODE_STEPS, frame_every:
                     desired_velocity=float(cfg.desired_velocity), orientation_target=float(cfg.orientation_target),
                     contact_position=lowest.reshape(-1, sim.idx.spring_geoms.size, 3),
                     contact_load=load.reshape(-1, sim.idx.spring_geoms.size),
-                    joint_angle=angle.reshape(-1, sim.idx.joint_qpos.size), extra={"reward": np.asarray(rew), "reward_crutch_reaction_force": np.asarray(rew_crutch)})
+                    joint_angle=angle.reshape(-1, sim.idx.joint_qpos.size), extra={"reward": np.asarray(rew), **{k: np.asarray(v) for k, v in terms.items()}})
     return tr, frames
 
 

@@ -186,6 +186,51 @@ def plot_crutch(sweep_dir: str | Path, out: str | Path, window: int = PAPER_WIND
     return save_figure(plt, fig, out)
 
 
+def term_columns(prog: dict[str, np.ndarray]) -> list[str]:
+    """The ``reward_<term>`` columns of a progress log that are not zero throughout (a weight-0 term is)."""
+    from exocrutch.envs.config import TERMS
+
+    cols = [f"reward_{k}" for k in TERMS if f"reward_{k}" in prog]
+    return [c for c in cols if np.nanmax(np.abs(prog[c]), initial=0.0) > 0]
+
+
+def plot_reward_terms(sweep_dir: str | Path, out: str | Path, window: int = PAPER_WINDOW,
+                      weights: list[float] | None = None) -> Path:
+    """What the return is made of: each weighted term's episode sum per step (eq. 18's terms, smoothed, mean
+    over seeds) and their total against iterations, one panel per weight, the episode length on a second axis.
+    A total below zero means the agent gains by ending its episodes; a term near zero gives no gradient."""
+    groups = _grouped(sweep_dir, weights)
+    plt, fig, axes = _grid(len(groups))
+    for ax, (w, runs) in zip(axes, groups.items()):
+        cols = list(dict.fromkeys(c for _, p in runs for c in term_columns(p)))  # eq. 18's order
+        n = min(len(p["iteration"]) for _, p in runs)
+        length = [p["ep_length_mean"][:n] for _, p in runs]
+        x = runs[0][1]["iteration"][:n]
+        _, L, _ = seed_band([(x, y) for y in length], window)
+        shown = []
+        for i, c in enumerate(cols + ["total"]):  # smoothed episode sum over smoothed length: robust to outliers
+            _, m, _ = seed_band([(x, (p[RETURN_COLUMN] if c == "total" else p[c])[:n]) for _, p in runs], window)
+            ax.plot(x, m / L, lw=2.2 if c == "total" else 1.2, color="k" if c == "total" else f"C{i % 10}",
+                    label=c.replace("reward_", ""))
+            shown.append((m / L)[len(x) // 10:])  # the first tenth (a random policy) would flatten the rest
+        lo, hi = np.nanmin(np.concatenate(shown)), np.nanmax(np.concatenate(shown))
+        if np.isfinite(lo) and hi > lo:
+            ax.set_ylim(lo - 0.1 * (hi - lo), hi + 0.1 * (hi - lo))
+        ax.axhline(0.0, color="0.5", lw=0.6)
+        ax.set_ylabel("episode sum / episode length")
+        ax.set_title(f"{label(w)}: reward per step, by term", fontsize=10)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, ncol=3, loc="lower left")
+        twin = ax.twinx()
+        twin.plot(x, L, color="0.4", ls="--", lw=1.0)
+        twin.set_ylabel("episode length (steps, dashed)", color="0.4")
+    for ax in axes[-2:]:
+        ax.set_xlabel(ITERATION_LABEL)
+    fig.suptitle("The return, term by term (eq. 18), during training")
+    fig.tight_layout()
+    return save_figure(plt, fig, out)
+
+
 def save_figure(plt, fig, out) -> Path:
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -246,11 +291,12 @@ def plot_tradeoff(sweep_dir: str | Path, out: str | Path, weights: list[float] |
 
 def make_plots(sweep_dir: str | Path, out_dir: str | Path | None = None, window: int = PAPER_WINDOW,
                weights: list[float] | None = None) -> list[Path]:
-    """Write ``fig4_returns.png`` and ``crutch_training.png`` (default in the sweep folder), and
-    ``weight_tradeoff.png`` once runs of two or more weights are evaluated."""
+    """Write ``fig4_returns.png``, ``crutch_training.png`` and ``reward_terms.png`` (default in the sweep folder),
+    and ``weight_tradeoff.png`` once runs of two or more weights are evaluated."""
     out = Path(out_dir) if out_dir is not None else Path(sweep_dir)
     paths = [plot_returns(sweep_dir, out / "fig4_returns.png", window, weights),
-             plot_crutch(sweep_dir, out / "crutch_training.png", window, weights)]
+             plot_crutch(sweep_dir, out / "crutch_training.png", window, weights),
+             plot_reward_terms(sweep_dir, out / "reward_terms.png", window, weights)]
     if len(evaluations_by_weight(sweep_dir, weights)) >= 2:
         paths.append(plot_tradeoff(sweep_dir, out / "weight_tradeoff.png", weights))
     return paths

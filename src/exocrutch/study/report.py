@@ -154,7 +154,7 @@ def make_report(sweep_dir: str | Path, out: str | Path | None = None, evaluate_m
     man = load_manifest(sweep_dir)
     md, rows, _ = make_table(sweep_dir, evaluate_missing=evaluate_missing, episodes=episodes,
                              max_steps=max_steps, progress=progress)
-    figs = make_plots(sweep_dir)
+    fig = {p.stem: p for p in make_plots(sweep_dir)}
     gait_run = pick_gait_run(sweep_dir)
     pictures = gait_pictures(sweep_dir, gait_run, render, render_seconds, max_steps, progress) if gait_run else {}
     configs = {}
@@ -180,12 +180,15 @@ def make_report(sweep_dir: str | Path, out: str | Path | None = None, evaluate_m
              "agent (§III). Reduction: 100 (1 − cost / baseline cost), 95 % percentile bootstrap over seeds; over "
              "all policies, and over the crutch-gait policies of both groups only (see the gait analysis).</p>",
              rows_to_html(rows), *gait_section(sweep_dir, gait_run, pictures),
-             "<h2>Fig. 4: cumulative reward during training</h2>", img_tag(figs[0], "Fig. 4"),
-             "<h2>Crutch load during training</h2>", img_tag(figs[1], "crutch load during training")]
-    if len(figs) > 2:
+             "<h2>Fig. 4: cumulative reward during training</h2>", img_tag(fig["fig4_returns"], "Fig. 4"),
+             "<h2>Crutch load during training</h2>", img_tag(fig["crutch_training"], "crutch load during training"),
+             "<h2>The return, term by term</h2>", "<p class='note'>Each weighted reward term's episode sum per "
+             "step during training, and their total (black); a total below zero pays the agent to end its "
+             "episodes.</p>", img_tag(fig["reward_terms"], "reward terms during training")]
+    if "weight_tradeoff" in fig:
         parts += ["<h2>What the crutch weight costs</h2>", "<p class='note'>Each Table V metric and the share of "
                   "seeds that walk with a crutch gait, against the training weight (one dot per seed).</p>",
-                  img_tag(figs[2], "weight trade-off")]
+                  img_tag(fig["weight_tradeoff"], "weight trade-off")]
     parts.append("<h2>Runs</h2><table><tr><th>Run</th><th>Weight</th><th>Seed</th><th>Status</th><th>Error</th></tr>")
     for r in man.get("runs", []):
         parts.append(f"<tr><td>{html.escape(r['name'])}</td><td>{r['weight']:g}</td><td>{r['seed']}</td>"
