@@ -109,6 +109,8 @@ def test_entropy_coef_decay(ref_run):
     cfg = small_cfg()
     assert entropy_coef(cfg, 0) == 1e-3
     assert entropy_coef(cfg, 5) == pytest.approx(1e-3 * 0.99**5, rel=1e-12)
+    # the paper's 8000 iterations: c2 decays to 1e-38 (subnormal gradients); below 1e-20 it is exactly off
+    assert entropy_coef(cfg, 3800) > 1e-20 and entropy_coef(cfg, 3900) == 0.0 == entropy_coef(cfg, 8000)
     coefs = [float(r["ent_coef"]) for r in rows(ref_run)]
     np.testing.assert_allclose(coefs, [1e-3 * 0.99**i for i in range(6)], rtol=1e-12)
 

@@ -21,9 +21,17 @@ from .rollout import Rollout
 LOSS_STATS = ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_frac")
 
 
+#: c2 below this is taken as 0. Its gradient can no longer move a float32 weight (Adam's step would be ~1e-17 of
+#: it), and near 1e-30 (the paper's decay reaches it at iteration ~6000) the entropy gradient of clipped samples
+#: goes subnormal in the float32 backward pass, which made each update 5x slower on the CPU (docs/paper.md).
+ENT_COEF_FLOOR = 1e-20
+
+
 def entropy_coef(cfg: PPOConfig, iterations_done: int) -> float:
-    """Table II: c2 starts at ent_coef and is multiplied by ent_coef_decay after every iteration."""
-    return cfg.ent_coef * cfg.ent_coef_decay**iterations_done
+    """Table II: c2 starts at ent_coef and is multiplied by ent_coef_decay after every iteration (0 once it is
+    below ``ENT_COEF_FLOOR``)."""
+    c2 = cfg.ent_coef * cfg.ent_coef_decay**iterations_done
+    return c2 if c2 >= ENT_COEF_FLOOR else 0.0
 
 
 def learning_rate(cfg: PPOConfig, iterations_done: int) -> float:
