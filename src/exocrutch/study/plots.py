@@ -122,6 +122,7 @@ def plot_returns(sweep_dir: str | Path, out: str | Path, window: int = PAPER_WIN
         ax.plot(x, m, color="C0", lw=1.5, label=f"mean of {len(runs)} seed(s)")
         ax.fill_between(x, m - s, m + s, color="C0", alpha=0.25, lw=0, label="± std")
         ax.axhline(SUCCESS_RETURN, color="0.4", ls="--", lw=0.8, label=f"{SUCCESS_RETURN:g} (§III)")
+        _zoom_past_start(ax, m, SUCCESS_RETURN)
         win = max(1, min(window, len(x)))
         ax.set_title(f"{label(w)}  (moving average, window {win})", fontsize=10)
         ax.set_ylabel(RETURN_LABEL)
@@ -132,6 +133,22 @@ def plot_returns(sweep_dir: str | Path, out: str | Path, window: int = PAPER_WIN
     fig.suptitle("Average cumulative return during training (cf. Fig. 4)")
     fig.tight_layout()
     return save_figure(plt, fig, out)
+
+
+def _zoom_past_start(ax, y, *keep: float) -> None:
+    """Let the y axis span the curve after its first 5 % of iterations (and ``keep``) when the random policy's
+    first returns lie far below it, so that the plateau and the §III line stay readable; says so on the plot."""
+    y = np.asarray(y, np.float64)
+    late = y[len(y) // 20:]
+    late = late[np.isfinite(late)]
+    if late.size == 0:
+        return
+    lo, hi = min(late.min(), *keep), max(late.max(), *keep)
+    pad = 0.15 * (hi - lo or 1.0)
+    if np.nanmin(y) < lo - 2 * pad:
+        ax.set_ylim(lo - pad, hi + pad)
+        ax.annotate("first iterations: below the axis", (0.01, 0.02), xycoords="axes fraction", fontsize=7,
+                    color="0.4")
 
 
 def crutch_series(prog: dict[str, np.ndarray], weight: float) -> tuple[np.ndarray | None, str]:
