@@ -203,6 +203,20 @@ def plot_crutch(sweep_dir: str | Path, out: str | Path, window: int = PAPER_WIND
     return save_figure(plt, fig, out)
 
 
+def TERM_COLOURS(i: int):
+    """One distinct colour per reward term (up to 20: matplotlib's tab20)."""
+    import matplotlib
+
+    return matplotlib.colormaps["tab20"](i)
+
+
+def _term_index(column: str) -> int:
+    """The term's place in eq. 18's order: the same colour for a term in every panel."""
+    from exocrutch.envs.config import TERMS
+
+    return TERMS.index(column[len("reward_"):]) % 20
+
+
 def term_columns(prog: dict[str, np.ndarray]) -> list[str]:
     """The ``reward_<term>`` columns of a progress log that are not zero throughout (a weight-0 term is)."""
     from exocrutch.envs.config import TERMS
@@ -225,9 +239,9 @@ def plot_reward_terms(sweep_dir: str | Path, out: str | Path, window: int = PAPE
         x = runs[0][1]["iteration"][:n]
         _, L, _ = seed_band([(x, y) for y in length], window)
         shown = []
-        for i, c in enumerate(cols + ["total"]):  # smoothed episode sum over smoothed length: robust to outliers
+        for c in cols + ["total"]:  # smoothed episode sum over smoothed length: robust to outliers
             _, m, _ = seed_band([(x, (p[RETURN_COLUMN] if c == "total" else p[c])[:n]) for _, p in runs], window)
-            ax.plot(x, m / L, lw=2.2 if c == "total" else 1.2, color="k" if c == "total" else f"C{i % 10}",
+            ax.plot(x, m / L, lw=2.2 if c == "total" else 1.2, color="k" if c == "total" else TERM_COLOURS(_term_index(c)),
                     label=c.replace("reward_", ""))
             shown.append((m / L)[len(x) // 10:])  # the first tenth (a random policy) would flatten the rest
         lo, hi = np.nanmin(np.concatenate(shown)), np.nanmax(np.concatenate(shown))
