@@ -30,7 +30,7 @@ PAPER_C_WALK = EnvConfig.c_walk  # 5e5, eq. 6 as printed
 WALK_BAND = np.sqrt(np.log(2.0) / PAPER_C_WALK)  # |v - v_des| below which r_walk(5e5) > 0.5 [m/s]
 
 
-def paper_reward_per_step(tr) -> dict[str, float]:
+def paper_reward_per_step(tr, run_scales: dict) -> dict[str, float]:
     """Per-step means of each paper term, weighted as in the paper; the total for the baseline (crutch weight 0)
     and for Table IV's agent 1 (4e4)."""
     v = tr.x_velocity
@@ -44,7 +44,7 @@ def paper_reward_per_step(tr) -> dict[str, float]:
         elif k == "crutch_reaction_force":  # eq. 15 unweighted (p = 2), shown at 4e4
             val = -CRUTCH_WEIGHT * (d_r**2 + d_l**2)
         else:  # the run logged scales[k]·r_k: back to the paper's weight
-            w_run = tr.extra[f"_scale_{k}"]
+            w_run = run_scales[k]
             val = tr.extra[f"reward_{k}"] / w_run * PAPER_SCALES[k] if w_run else np.full(tr.steps, np.nan)
         out[k if k != "crutch_reaction_force" else f"{k} (w = {CRUTCH_WEIGHT:g})"] = float(np.mean(val))
     rest = sum(out[k] for k in PAPER_TERMS if k != "crutch_reaction_force")
@@ -61,8 +61,7 @@ def replay(run: Path, episodes: int) -> list[dict[str, float]]:
     try:
         for i in range(episodes):
             tr, _ = rollout(policy, env, EVAL_SEED_BASE + i)
-            tr.extra.update({f"_scale_{k}": scales[k] for k in PAPER_TERMS})
-            rows.append(paper_reward_per_step(tr))
+            rows.append(paper_reward_per_step(tr, scales))
     finally:
         env.close()
     return rows

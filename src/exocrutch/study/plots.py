@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from exocrutch import EVALUATION_CRUTCH_WEIGHT
+from exocrutch.envs.config import TERMS
 
 from .sweep import SweepError, sweep_runs
 from .table import label
@@ -122,7 +123,7 @@ def plot_returns(sweep_dir: str | Path, out: str | Path, window: int = PAPER_WIN
         ax.plot(x, m, color="C0", lw=1.5, label=f"mean of {len(runs)} seed(s)")
         ax.fill_between(x, m - s, m + s, color="C0", alpha=0.25, lw=0, label="± std")
         ax.axhline(SUCCESS_RETURN, color="0.4", ls="--", lw=0.8, label=f"{SUCCESS_RETURN:g} (§III)")
-        _zoom_past_start(ax, m, SUCCESS_RETURN)
+        _zoom_past_start(ax, [m], SUCCESS_RETURN)
         win = max(1, min(window, len(x)))
         ax.set_title(f"{label(w)}  (moving average, window {win})", fontsize=10)
         ax.set_ylabel(RETURN_LABEL)
@@ -135,17 +136,18 @@ def plot_returns(sweep_dir: str | Path, out: str | Path, window: int = PAPER_WIN
     return save_figure(plt, fig, out)
 
 
-def _zoom_past_start(ax, y, *keep: float) -> None:
-    """Let the y axis span the curve after its first 5 % of iterations (and ``keep``) when the random policy's
-    first returns lie far below it, so that the plateau and the §III line stay readable; says so on the plot."""
-    y = np.asarray(y, np.float64)
-    late = y[len(y) // 20:]
+def _zoom_past_start(ax, curves: list[np.ndarray], *keep: float) -> None:
+    """Let the y axis span the curves after their first 5 % of iterations (and ``keep``) when the random policy's
+    first values lie far outside that, so that the plateau and the §III line stay readable; says so on the plot."""
+    ys = [np.asarray(y, np.float64) for y in curves]
+    late = np.concatenate([y[len(y) // 20:] for y in ys])
     late = late[np.isfinite(late)]
     if late.size == 0:
         return
     lo, hi = min(late.min(), *keep), max(late.max(), *keep)
     pad = 0.15 * (hi - lo or 1.0)
-    if np.nanmin(y) < lo - 2 * pad:
+    first = np.concatenate(ys)
+    if np.nanmin(first) < lo - 2 * pad or np.nanmax(first) > hi + 2 * pad:
         ax.set_ylim(lo - pad, hi + pad)
         ax.annotate("first iterations: below the axis", (0.01, 0.02), xycoords="axes fraction", fontsize=7,
                     color="0.4")
@@ -203,24 +205,16 @@ def plot_crutch(sweep_dir: str | Path, out: str | Path, window: int = PAPER_WIND
     return save_figure(plt, fig, out)
 
 
-def TERM_COLOURS(i: int):
-    """One distinct colour per reward term (up to 20: matplotlib's tab20)."""
+def term_colour(column: str):
+    """A ``reward_<term>`` column's colour: its term's place in eq. 18's order in matplotlib's tab20, so the
+    same in every panel."""
     import matplotlib
 
-    return matplotlib.colormaps["tab20"](i)
-
-
-def _term_index(column: str) -> int:
-    """The term's place in eq. 18's order: the same colour for a term in every panel."""
-    from exocrutch.envs.config import TERMS
-
-    return TERMS.index(column[len("reward_"):]) % 20
+    return matplotlib.colormaps["tab20"](TERMS.index(column[len("reward_"):]) % 20)
 
 
 def term_columns(prog: dict[str, np.ndarray]) -> list[str]:
     """The ``reward_<term>`` columns of a progress log that are not zero throughout (a weight-0 term is)."""
-    from exocrutch.envs.config import TERMS
-
     cols = [f"reward_{k}" for k in TERMS if f"reward_{k}" in prog]
     return [c for c in cols if np.nanmax(np.abs(prog[c]), initial=0.0) > 0]
 
@@ -241,12 +235,10 @@ def plot_reward_terms(sweep_dir: str | Path, out: str | Path, window: int = PAPE
         shown = []
         for c in cols + ["total"]:  # smoothed episode sum over smoothed length: robust to outliers
             _, m, _ = seed_band([(x, (p[RETURN_COLUMN] if c == "total" else p[c])[:n]) for _, p in runs], window)
-            ax.plot(x, m / L, lw=2.2 if c == "total" else 1.2, color="k" if c == "total" else TERM_COLOURS(_term_index(c)),
+            ax.plot(x, m / L, lw=2.2 if c == "total" else 1.2, color="k" if c == "total" else term_colour(c),
                     label=c.replace("reward_", ""))
-            shown.append((m / L)[len(x) // 10:])  # the first tenth (a random policy) would flatten the rest
-        lo, hi = np.nanmin(np.concatenate(shown)), np.nanmax(np.concatenate(shown))
-        if np.isfinite(lo) and hi > lo:
-            ax.set_ylim(lo - 0.1 * (hi - lo), hi + 0.1 * (hi - lo))
+            shown.append(m / L)
+        _zoom_past_start(ax, shown, 0.0)
         ax.axhline(0.0, color="0.5", lw=0.6)
         ax.set_ylabel("episode sum / episode length")
         ax.set_title(f"{label(w)}: reward per step, by term", fontsize=10)
