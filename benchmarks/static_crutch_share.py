@@ -10,13 +10,17 @@ is the share that the geometry alone asks of the crutches; a policy can only go 
 of mass off the reference.
 
     python benchmarks/static_crutch_share.py [--lateral 0.05,0.15,0.25] [--phases 200] [--runs RUN...] [--crutch-rise H]
+                                             [--com-shift 0,0.02,0.04,0.06]
 
 Prints, per crutch-tip lateral offset (``EnvConfig.crutch_tip_lateral``), the minimum crutch load as % body
 weight: mean over the cycle, mean over the feet's swings (one foot and two crutches on the ground) and peak.
 With ``--runs`` (run folders with policy.pt, on the `gait` preset's 15 cm tips), each policy's measured crutch
 load over one evaluation episode (reset seed 10000), per quarter of the gait cycle (which support the reference
 swings), beside the static least share of that quarter; with ``--crutch-rise H`` also with the reference's
-planted crutch tips H metres above the floor (``EnvConfig.crutch_rise``).
+planted crutch tips H metres above the floor (``EnvConfig.crutch_rise``). ``--com-shift`` asks what frontal-plane
+freedom would buy, which the paper's sagittal joints do not have (a hip ab/adduction or a sideways trunk lean):
+the least share with the centre of mass moved the given distances sideways toward the stance foot while a foot
+swings (never past the foot's centre), on the preset's 15 cm tips.
 """
 
 from __future__ import annotations
@@ -64,8 +68,14 @@ def least_crutch_share(points_xy: np.ndarray, is_crutch: np.ndarray, com_xy: np.
     return float(res.x[is_crutch].sum())
 
 
-def cycle_shares(lateral: float, phases: int) -> tuple[np.ndarray, np.ndarray]:
-    """Least crutch share at ``phases`` phases of the reference, and whether a foot swings there."""
+def toward(com_y: float, foot_y: float, shift: float) -> float:
+    """``com_y`` moved ``shift`` sideways toward ``foot_y``, never past it."""
+    return com_y + np.clip(foot_y - com_y, -shift, shift)
+
+
+def cycle_shares(lateral: float, phases: int, com_shift: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Least crutch share at ``phases`` phases of the reference, and whether a foot swings there; with
+    ``com_shift`` the centre of mass moved that far sideways toward the stance foot while the other swings."""
     cfg = EnvConfig.from_preset("gait", crutch_tip_lateral=lateral)
     model, ref = compiled_model(cfg), reference_gait(cfg)
     data = mujoco.MjData(model)
@@ -82,7 +92,11 @@ def cycle_shares(lateral: float, phases: int) -> tuple[np.ndarray, np.ndarray]:
         mujoco.mj_comPos(model, data)
         ids = [g for s, grp in enumerate(groups) if stance[k, s] for g in grp]
         crutch = np.array([model.geom(g).name.startswith("crutch") for g in ids])
-        shares[k] = least_crutch_share(data.geom_xpos[ids, :2], crutch, data.subtree_com[0, :2])
+        com = data.subtree_com[0, :2].copy()
+        if stance[k, :2].sum() == 1:  # one foot on the ground
+            foot = groups[int(np.flatnonzero(stance[k, :2])[0])]
+            com[1] = toward(com[1], data.geom_xpos[foot, 1].mean(), com_shift)
+        shares[k] = least_crutch_share(data.geom_xpos[ids, :2], crutch, com)
     return shares, ~stance[:, :2].all(axis=1)
 
 
@@ -130,6 +144,22 @@ def compare_runs(runs: list[str], phases: int, crutch_rise: float | None) -> Non
                   + f" | {100 * np.mean(m):.1f} |")
 
 
+def print_com_shifts(spec: str, phases: int, ap: argparse.ArgumentParser) -> None:
+    try:
+        shifts = [float(x) for x in spec.split(",")]
+    except ValueError:
+        ap.error(f"--com-shift {spec!r}: give shifts in metres, comma-separated, e.g. 0,0.02,0.04")
+    lateral = EnvConfig.from_preset("gait").crutch_tip_lateral
+    print(f"\n| centre of mass moved toward the stance foot | least crutch load, cycle mean (% BW) | "
+          f"in the feet's swings | peak |   (tips {100 * lateral:.0f} cm beside the feet)")
+    print("|---|---:|---:|---:|")
+    for shift in shifts:
+        shares, foot_swing = cycle_shares(lateral, phases, shift)
+        ok = ~np.isnan(shares)
+        print(f"| {100 * shift:.0f} cm | {100 * np.mean(shares[ok]):.1f} | {100 * np.mean(shares[ok & foot_swing]):.1f} "
+              f"| {100 * np.max(shares[ok]):.1f} |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--lateral", default="0.05,0.15,0.25", help="crutch-tip lateral offsets [m], comma-separated")
@@ -137,6 +167,8 @@ def main() -> None:
     ap.add_argument("--runs", nargs="*", default=[], help="run folders whose policies' crutch load to compare")
     ap.add_argument("--crutch-rise", type=float, default=None,
                     help="with --runs: also run each policy with the reference's planted tips this high [m]")
+    ap.add_argument("--com-shift", default=None,
+                    help="centre-of-mass shifts toward the stance foot [m], comma-separated, e.g. 0,0.02,0.04")
     args = ap.parse_args()
     try:
         laterals = [float(x) for x in args.lateral.split(",")]
@@ -154,6 +186,8 @@ def main() -> None:
         print(f"| {100 * lateral:.0f} cm | {100 * np.mean(shares[ok]):.1f} | "
               f"{100 * np.mean(shares[ok & foot_swing]):.1f} | {100 * np.max(shares[ok]):.1f} | "
               f"{np.sum(~ok)} of {args.phases} |")
+    if args.com_shift is not None:
+        print_com_shifts(args.com_shift, args.phases, ap)
     if args.runs:
         compare_runs(args.runs, args.phases, args.crutch_rise)
 
