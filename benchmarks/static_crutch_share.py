@@ -155,11 +155,7 @@ def compare_runs(runs: list[str], phases: int, crutch_rise: float | None) -> Non
         print(f"| {r} | " + " | ".join(f"{x:.3f}" for x in c) + f" | {c.sum():.3f} |")
 
 
-def print_com_shifts(spec: str, phases: int, ap: argparse.ArgumentParser) -> None:
-    try:
-        shifts = [float(x) for x in spec.split(",")]
-    except ValueError:
-        ap.error(f"--com-shift {spec!r}: give shifts in metres, comma-separated, e.g. 0,0.02,0.04")
+def print_com_shifts(shifts: list[float], phases: int) -> None:
     lateral = EnvConfig.from_preset("gait").crutch_tip_lateral
     print(f"\n| centre of mass moved toward the stance foot | least crutch load, cycle mean (% BW) | "
           f"in the feet's swings | peak |   (tips {100 * lateral:.0f} cm beside the feet)")
@@ -185,6 +181,10 @@ def main() -> None:
         laterals = [float(x) for x in args.lateral.split(",")]
     except ValueError:
         ap.error(f"--lateral {args.lateral!r}: give offsets in metres, comma-separated, e.g. 0.05,0.15")
+    try:
+        shifts = [float(x) for x in args.com_shift.split(",")] if args.com_shift is not None else []
+    except ValueError:
+        ap.error(f"--com-shift {args.com_shift!r}: give shifts in metres, comma-separated, e.g. 0,0.02,0.04")
     missing = [r for r in args.runs if not Path(r, "policy.pt").is_file()]
     if missing:
         ap.error(f"--runs {missing[0]}: no policy.pt there (a run folder after exocrutch select, or train)")
@@ -197,8 +197,8 @@ def main() -> None:
         print(f"| {100 * lateral:.0f} cm | {100 * np.mean(shares[ok]):.1f} | "
               f"{100 * np.mean(shares[ok & foot_swing]):.1f} | {100 * np.max(shares[ok]):.1f} | "
               f"{np.sum(~ok)} of {args.phases} |")
-    if args.com_shift is not None:
-        print_com_shifts(args.com_shift, args.phases, ap)
+    if shifts:
+        print_com_shifts(shifts, args.phases)
     if args.runs:
         compare_runs(args.runs, args.phases, args.crutch_rise)
 
