@@ -17,6 +17,7 @@ weight: mean over the cycle, mean over the feet's swings (one foot and two crutc
 With ``--runs`` (run folders with policy.pt, on the `gait` preset's 15 cm tips), each policy's measured crutch
 load over one evaluation episode (reset seed 10000), per quarter of the gait cycle (which support the reference
 swings), beside the static least share of that quarter, and each quarter's part of the Table V crutch cost;
+and, in the steps with one crutch unloaded, how far the planted one's spring is compressed (eq. 17 asks 3 mm);
 with ``--crutch-rise H`` also with the reference's planted crutch tips H metres above the floor
 (``EnvConfig.crutch_rise``). ``--com-shift`` asks what frontal-plane
 freedom would buy, which the paper's sagittal joints do not have (a hip ab/adduction or a sideways trunk lean):
@@ -110,28 +111,45 @@ def quarter_of(phase: np.ndarray) -> np.ndarray:
 QUARTERS = tuple(sorted(SWING_START, key=SWING_START.get))
 
 
+#: a crutch below this share of body weight counts as unloaded (the gait analysis's lift-off threshold)
+UNLOADED_BW = 0.02
+
+
+def planted_compression(d: np.ndarray, force: np.ndarray, body_weight: float) -> tuple[float, float, float]:
+    """Where eq. 17 binds: in the steps with exactly one crutch unloaded, the share of such steps and the other
+    (planted) crutch's spring compression [m] at the median and the 5th percentile. ``d``, ``force``: (T, 2)."""
+    unloaded = force < UNLOADED_BW * body_weight
+    one = unloaded[:, 0] ^ unloaded[:, 1]
+    planted = np.where(unloaded[:, 0], d[:, 1], d[:, 0])[one]
+    if planted.size == 0:
+        return 0.0, float("nan"), float("nan")
+    return float(one.mean()), float(np.median(planted)), float(np.percentile(planted, 5))
+
+
 def measured_by_quarter(run_dir: str, seed: int = 10000, steps: int = 2000,
-                        **env_kwargs) -> tuple[np.ndarray, np.ndarray]:
-    """A policy's mean crutch load (share of body weight) in each quarter of its gait clock, and each quarter's part
-    of its Table V crutch cost (the parts add up to the episode's cost), one episode, in its run's environment with
-    ``env_kwargs`` changed."""
+                        **env_kwargs) -> tuple[np.ndarray, np.ndarray, tuple[float, float, float]]:
+    """A policy's mean crutch load (share of body weight) in each quarter of its gait clock, each quarter's part
+    of its Table V crutch cost (the parts add up to the episode's cost) and :func:`planted_compression`, one
+    episode, in its run's environment with ``env_kwargs`` changed."""
     from exocrutch.ppo import load_policy
     from exocrutch.study.evaluate import crutch_cost, make_eval_env
 
     policy, env = load_policy(f"{run_dir}/policy.pt"), make_eval_env(run_dir, steps, **env_kwargs)
     obs, _ = env.reset(seed=seed)
-    sim, phase, load, d = env.unwrapped.sim, [], [], []
+    sim, phase, load, d, force = env.unwrapped.sim, [], [], [], []
     for _ in range(steps):
         phase.append(float(sim.phase[0]))  # the phase the action is taken at
         obs, _, term, trunc, info = env.step(policy.act(np.asarray(obs), deterministic=True))
         load.append((info["crutch_force_r"] + info["crutch_force_l"]) / sim.body_weight)
         d.append((info["crutch_displacement_r"], info["crutch_displacement_l"]))
+        force.append((info["crutch_force_r"], info["crutch_force_l"]))
         if term or trunc:
             break
     env.close()
     q, load, d = quarter_of(np.array(phase)), np.array(load), np.array(d).reshape(-1, 2)
     cost = [crutch_cost(d[q == i, 0], d[q == i, 1]) * np.mean(q == i) for i in range(4)]
-    return np.array([load[q == i].mean() for i in range(4)]), np.array(cost)
+    planted = planted_compression(d, np.array(force).reshape(-1, 2), sim.body_weight)
+    return np.array([load[q == i].mean() for i in range(4)]), np.array(cost), planted
 
 
 def compare_runs(runs: list[str], phases: int, crutch_rise: float | None) -> None:
@@ -140,12 +158,12 @@ def compare_runs(runs: list[str], phases: int, crutch_rise: float | None) -> Non
     print("\n| crutch load by quarter (% BW) | " + " | ".join(f"{s} swings" for s in QUARTERS) + " | mean |")
     print("|---|" + "---:|" * 5)
     print("| static least share | " + " | ".join(f"{100 * f:.1f}" for f in floor) + f" | {100 * np.mean(floor):.1f} |")
-    costs = {}
+    costs, planted = {}, {}
     for r in runs:
-        m, costs[r] = measured_by_quarter(r)
+        m, costs[r], planted[r] = measured_by_quarter(r)
         print(f"| {r} | " + " | ".join(f"{100 * x:.1f}" for x in m) + f" | {100 * np.mean(m):.1f} |")
         if crutch_rise is not None:  # the same policy with the planted tips raised in the reference
-            m, _ = measured_by_quarter(r, crutch_rise=crutch_rise)
+            m, _, _ = measured_by_quarter(r, crutch_rise=crutch_rise)
             print(f"| {r}, tips {1000 * crutch_rise:g} mm up | " + " | ".join(f"{100 * x:.1f}" for x in m)
                   + f" | {100 * np.mean(m):.1f} |")
     print("\n| crutch cost by quarter (Table V's, each quarter's part) | "
@@ -153,6 +171,10 @@ def compare_runs(runs: list[str], phases: int, crutch_rise: float | None) -> Non
     print("|---|" + "---:|" * 5)
     for r, c in costs.items():
         print(f"| {r} | " + " | ".join(f"{x:.3f}" for x in c) + f" | {c.sum():.3f} |")
+    print("\n| one crutch unloaded: the planted one's spring | share of steps | median compression (mm) | 5th percentile (mm) |")
+    print("|---|---:|---:|---:|")
+    for r, (share, median, p5) in planted.items():
+        print(f"| {r} | {share:.2f} | {1000 * median:.2f} | {1000 * p5:.2f} |")
 
 
 def print_com_shifts(shifts: list[float], phases: int) -> None:
