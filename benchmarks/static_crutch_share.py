@@ -111,14 +111,13 @@ def quarter_of(phase: np.ndarray) -> np.ndarray:
 QUARTERS = tuple(sorted(SWING_START, key=SWING_START.get))
 
 
-#: a crutch below this share of body weight counts as unloaded (the gait analysis's lift-off threshold)
-UNLOADED_BW = 0.02
-
-
 def planted_compression(d: np.ndarray, force: np.ndarray, body_weight: float) -> tuple[float, float, float]:
-    """Where eq. 17 binds: in the steps with exactly one crutch unloaded, the share of such steps and the other
-    (planted) crutch's spring compression [m] at the median and the 5th percentile. ``d``, ``force``: (T, 2)."""
-    unloaded = force < UNLOADED_BW * body_weight
+    """Where eq. 17 binds: in the steps with exactly one crutch unloaded (below the gait analysis's lift-off
+    share), the share of such steps and the other (planted) crutch's spring compression [m] at the median and the
+    5th percentile. ``d``, ``force``: (T, 2)."""
+    from exocrutch.study.gaitanalysis import GaitCriteria
+
+    unloaded = force < GaitCriteria.liftoff_bw * body_weight
     one = unloaded[:, 0] ^ unloaded[:, 1]
     planted = np.where(unloaded[:, 0], d[:, 1], d[:, 0])[one]
     if planted.size == 0:
@@ -136,19 +135,19 @@ def measured_by_quarter(run_dir: str, seed: int = 10000, steps: int = 2000,
 
     policy, env = load_policy(f"{run_dir}/policy.pt"), make_eval_env(run_dir, steps, **env_kwargs)
     obs, _ = env.reset(seed=seed)
-    sim, phase, load, d, force = env.unwrapped.sim, [], [], [], []
+    sim, phase, d, force = env.unwrapped.sim, [], [], []
     for _ in range(steps):
         phase.append(float(sim.phase[0]))  # the phase the action is taken at
         obs, _, term, trunc, info = env.step(policy.act(np.asarray(obs), deterministic=True))
-        load.append((info["crutch_force_r"] + info["crutch_force_l"]) / sim.body_weight)
         d.append((info["crutch_displacement_r"], info["crutch_displacement_l"]))
         force.append((info["crutch_force_r"], info["crutch_force_l"]))
         if term or trunc:
             break
     env.close()
-    q, load, d = quarter_of(np.array(phase)), np.array(load), np.array(d).reshape(-1, 2)
+    q, d, force = quarter_of(np.array(phase)), np.array(d).reshape(-1, 2), np.array(force).reshape(-1, 2)
+    load = force.sum(axis=1) / sim.body_weight
     cost = [crutch_cost(d[q == i, 0], d[q == i, 1]) * np.mean(q == i) for i in range(4)]
-    planted = planted_compression(d, np.array(force).reshape(-1, 2), sim.body_weight)
+    planted = planted_compression(d, force, sim.body_weight)
     return np.array([load[q == i].mean() for i in range(4)]), np.array(cost), planted
 
 
