@@ -1,5 +1,6 @@
 """Contact that holds (not a test): slide under a steady push, crutch-tip creep, and mj_step/s, for the model's
-contact settings against the old ones (pyramidal cones, impratio 1, 3 no-slip iterations).
+contact settings against the old ones (pyramidal cones, impratio 1, 3 no-slip iterations), and the model with the
+frontal-plane joints.
 
     python benchmarks/contact.py [--seconds 2]
 
@@ -27,7 +28,8 @@ from test_model import _slide_under_push  # noqa: E402  (the test's own block mo
 
 SETTINGS = {"model (elliptic, impratio 100)": M.ModelConfig(),
             "old (pyramidal, impratio 1, noslip 3)": M.ModelConfig(cone="pyramidal", impratio=1.0,
-                                                                   noslip_iterations=3)}
+                                                                   noslip_iterations=3),
+            "model + frontal-plane joints (frontal_plane=True)": M.ModelConfig(frontal_plane=True)}
 
 
 def _held_body(cfg: M.ModelConfig, forward_and_up_only: bool):
@@ -45,7 +47,7 @@ def _held_body(cfg: M.ModelConfig, forward_and_up_only: bool):
         pelvis.add_joint(name="pz", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1])
     model = spec.compile()
     data = mujoco.MjData(model)
-    for name in M.JOINTS:
+    for name in M.joint_names(model):
         j, j0 = model.joint(name), stand.joint(name)
         data.qpos[j.qposadr[0]] = stand.key_qpos[key][j0.qposadr[0]]
         model.jnt_stiffness[j.id] = 2.0e4

@@ -10,7 +10,7 @@ is the share that the geometry alone asks of the crutches; a policy can only go 
 of mass off the reference.
 
     python benchmarks/static_crutch_share.py [--lateral 0.05,0.15,0.25] [--phases 200] [--runs RUN...] [--crutch-rise H]
-                                             [--com-shift 0,0.02,0.04,0.06]
+                                             [--com-shift 0,0.02,0.04,0.06] [--sway 0,0.04,0.08]
 
 Prints, per crutch-tip lateral offset (``EnvConfig.crutch_tip_lateral``), the minimum crutch load as % body
 weight: mean over the cycle, mean over the feet's swings (one foot and two crutches on the ground) and peak.
@@ -22,7 +22,9 @@ with ``--crutch-rise H`` also with the reference's planted crutch tips H metres 
 (``EnvConfig.crutch_rise``). ``--com-shift`` asks what frontal-plane
 freedom would buy, which the paper's sagittal joints do not have (a hip ab/adduction or a sideways trunk lean):
 the least share with the centre of mass moved the given distances sideways toward the stance foot while a foot
-swings (never past the foot's centre), on the preset's 15 cm tips.
+swings (never past the foot's centre), on the preset's 15 cm tips. ``--sway`` answers it on the model with the
+frontal-plane joints (``frontal_plane``), posed on its reference with the pelvis swaying the given distances over
+the stance foot (``lateral_sway``), the supports on their tracks.
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ from scipy.optimize import lsq_linear
 from exocrutch.envs.config import EnvConfig
 from exocrutch.envs.core import compiled_model, reference_gait
 from exocrutch.envs.reference import SUPPORTS, SWING_START, in_stance
-from exocrutch.model import JOINTS
+from exocrutch.model import joint_names
 
 FOOT_SPHERES = ("heel_med", "heel_lat", "ball_med", "ball_lat")
 #: the balance rows outweigh the objective by this factor (equality constraints as heavy least-squares rows)
@@ -75,14 +77,17 @@ def toward(com_y: float, foot_y: float, shift: float) -> float:
     return com_y + np.clip(foot_y - com_y, -shift, shift)
 
 
-def cycle_shares(lateral: float, phases: int, com_shift: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+def cycle_shares(lateral: float, phases: int, com_shift: float = 0.0,
+                 sway: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Least crutch share at ``phases`` phases of the reference, and whether a foot swings there; with
-    ``com_shift`` the centre of mass moved that far sideways toward the stance foot while the other swings."""
-    cfg = EnvConfig.from_preset("gait", crutch_tip_lateral=lateral)
+    ``com_shift`` the centre of mass moved that far sideways toward the stance foot while the other swings; with
+    ``sway`` the model with the frontal-plane joints on its reference swaying that far (``lateral_sway``)."""
+    frontal = {} if sway is None else {"frontal_plane": True, "lateral_sway": sway}
+    cfg = EnvConfig.from_preset("gait", crutch_tip_lateral=lateral, **frontal)
     model, ref = compiled_model(cfg), reference_gait(cfg)
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, model.key("stand").id)
-    joint_qpos = [model.joint(n).qposadr[0] for n in JOINTS]
+    joint_qpos = [model.joint(n).qposadr[0] for n in joint_names(model)]
     groups = support_points(model)
     p = np.arange(phases) / phases
     stance = in_stance(p)
@@ -188,6 +193,18 @@ def print_com_shifts(shifts: list[float], phases: int) -> None:
               f"| {100 * np.max(shares[ok]):.1f} |")
 
 
+def print_sways(sways: list[float], phases: int) -> None:
+    lateral = EnvConfig.from_preset("gait").crutch_tip_lateral
+    print(f"\n| frontal-plane model, pelvis sway over the stance foot | least crutch load, cycle mean (% BW) | "
+          f"in the feet's swings | peak |   (tips {100 * lateral:.0f} cm beside the feet)")
+    print("|---|---:|---:|---:|")
+    for sway in sways:
+        shares, foot_swing = cycle_shares(lateral, phases, sway=sway)
+        ok = ~np.isnan(shares)
+        print(f"| {100 * sway:.0f} cm | {100 * np.mean(shares[ok]):.1f} | {100 * np.mean(shares[ok & foot_swing]):.1f} "
+              f"| {100 * np.max(shares[ok]):.1f} |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--lateral", default="0.05,0.15,0.25", help="crutch-tip lateral offsets [m], comma-separated")
@@ -197,6 +214,8 @@ def main() -> None:
                     help="with --runs: also run each policy with the reference's planted tips this high [m]")
     ap.add_argument("--com-shift", default=None,
                     help="centre-of-mass shifts toward the stance foot [m], comma-separated, e.g. 0,0.02,0.04")
+    ap.add_argument("--sway", default=None,
+                    help="the frontal-plane model's reference sways [m] (lateral_sway), comma-separated, e.g. 0,0.04")
     args = ap.parse_args()
     try:
         laterals = [float(x) for x in args.lateral.split(",")]
@@ -206,6 +225,12 @@ def main() -> None:
         shifts = [float(x) for x in args.com_shift.split(",")] if args.com_shift is not None else []
     except ValueError:
         ap.error(f"--com-shift {args.com_shift!r}: give shifts in metres, comma-separated, e.g. 0,0.02,0.04")
+    try:
+        sways = [float(x) for x in args.sway.split(",")] if args.sway is not None else []
+    except ValueError:
+        ap.error(f"--sway {args.sway!r}: give sways in metres, comma-separated, e.g. 0,0.04,0.08")
+    if any(x < 0 for x in sways):
+        ap.error(f"--sway {args.sway!r}: sways must be >= 0")
     missing = [r for r in args.runs if not Path(r, "policy.pt").is_file()]
     if missing:
         ap.error(f"--runs {missing[0]}: no policy.pt there (a run folder after exocrutch select, or train)")
@@ -220,6 +245,8 @@ def main() -> None:
               f"{np.sum(~ok)} of {args.phases} |")
     if shifts:
         print_com_shifts(shifts, args.phases)
+    if sways:
+        print_sways(sways, args.phases)
     if args.runs:
         compare_runs(args.runs, args.phases, args.crutch_rise)
 

@@ -1,12 +1,15 @@
 #!/usr/bin/env bash
 # Train, choose and evaluate a trial version of the `gait` preset, baseline and w = 4e4 x seeds 0-4, two runs at
 # a time (one per core). Resumable: a run with selection.json is skipped, one with checkpoints resumed; a file
-# runs/PAUSE holds the next run back. Usage: bash results/trials/queue.sh v12|v13|v14
+# runs/PAUSE holds the next run back. Usage: bash results/trials/queue.sh v12|v13|v14|v15
 #   v12: v10 + foot_support 6 (the support term raised for the feet only: each foot's share 2 -> 5, the
 #        crutches' 2 as in v10)
 #   v13: v12 + crutch tips 25 cm beside the feet (15 in v10-v12); stopped after seeds 0-1
 #   v14: v12 + eq. 17's contact threshold 3 mm -> 1.6 mm (75 N -> 39 N, 10 % -> 5 % body weight): at 3 mm the
 #        crutch-weighted agents hold the planted crutch just above it (median 3.9 mm) while the other swings
+#   v15: v14 on the model with the frontal-plane joints (hip ab/adduction, ankle inversion, shoulder abduction),
+#        the reference swaying the pelvis 5 cm over the stance foot in each foot's swing, the frontal residuals
+#        0.02 rad per unit action (pd_frontal_action_scale; 0.1 rad, the legs' scale: no learning in 190 iterations)
 set -uo pipefail
 cd "$(dirname "$0")/../.."
 X=.venv/bin/exocrutch
@@ -14,7 +17,9 @@ case "${1:-}" in
   v12) SET=(--set env_kwargs.w_foot_support=6) ;;
   v13) SET=(--set env_kwargs.w_foot_support=6 --set env_kwargs.crutch_tip_lateral=0.25) ;;
   v14) SET=(--set env_kwargs.w_foot_support=6 --set env_kwargs.crutch_contact_threshold=0.0016) ;;
-  *) echo "usage: bash results/trials/queue.sh v12|v13|v14 (got '${1:-}')" >&2; exit 2 ;;
+  v15) SET=(--set env_kwargs.w_foot_support=6 --set env_kwargs.crutch_contact_threshold=0.0016
+            --set env_kwargs.frontal_plane=true --set env_kwargs.lateral_sway=0.05) ;;
+  *) echo "usage: bash results/trials/queue.sh v12|v13|v14|v15 (got '${1:-}')" >&2; exit 2 ;;
 esac
 V=$1
 job() { w=$1; s=$2; d=runs/$V/w$w-s$s

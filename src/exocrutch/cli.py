@@ -63,6 +63,8 @@ def model(
     out: Optional[Path] = typer.Option(None, help="write the compiled model as MJCF XML here"),
     image: Optional[Path] = typer.Option(None, help="render a PNG of the standing model (front and side)"),
     stand_seconds: float = typer.Option(5.0, help="simulate quiet standing this long and report the loads"),
+    frontal_plane: bool = typer.Option(False, help="also the frontal-plane joints: hip ab/adduction, ankle "
+                                                   "inversion, shoulder abduction (ModelConfig.frontal_plane)"),
 ):
     """Build the human–exoskeleton–crutch model; print its summary and quiet-standing loads."""
     import numpy as np
@@ -80,7 +82,8 @@ def model(
             requested_backend()
         except RenderError as e:
             _fail(str(e))
-    cfg = ModelConfig() if urdf is None else ModelConfig(urdf=str(urdf))
+    cfg = ModelConfig(frontal_plane=frontal_plane)
+    cfg = cfg if urdf is None else cfg.replace(urdf=str(urdf))
     try:
         spec = build_spec(cfg)
         mdl = spec.compile()

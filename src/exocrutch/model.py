@@ -22,6 +22,18 @@ shoulder_l            extension (mirrored)        -3.1416 .. 0.7854
 elbow_r               flexion                     0 .. 2.5307
 elbow_l               extension (mirrored)        -2.5307 .. 0
 ====================  =========================  ===========================
+
+With ``ModelConfig(frontal_plane=True)`` six more, each about the URDF's +x (forward) axis, after these ten in
+every joint array (``joint_names(model)``):
+
+====================  =========================  ===========================
+hip_abduction_r       adduction                   -0.7854 .. 0.5236
+hip_abduction_l       abduction (mirrored)        -0.5236 .. 0.7854
+ankle_inversion_r     inversion                   -0.6109 .. 0.7854
+ankle_inversion_l     eversion (mirrored)         -0.7854 .. 0.6109
+shoulder_abduction_r  adduction (0: arm lowered)  -3.9270 .. 0.5200
+shoulder_abduction_l  abduction (mirrored)        -0.5200 .. 3.9270
+====================  =========================  ===========================
 """
 
 from __future__ import annotations
@@ -54,8 +66,24 @@ JOINTS: dict[str, str] = {
 }
 LEG_JOINTS = ("hip_r", "knee_r", "ankle_r", "hip_l", "knee_l", "ankle_l")
 ARM_JOINTS = ("shoulder_r", "elbow_r", "shoulder_l", "elbow_l")
+#: The frontal-plane joints (``ModelConfig.frontal_plane``), after the sagittal ones in every joint array. Each
+#: turns about the URDF's +x (forward) axis: positive is the right limb's adduction / inversion and the left
+#: limb's abduction / eversion. The shoulders' zero is the lowered arm (``ARM_LOWERING_JOINTS``).
+FRONTAL_JOINTS: dict[str, str] = {
+    "hip_abduction_r": "jRightHip_rotx",
+    "ankle_inversion_r": "jRightAnkle_rotx",
+    "hip_abduction_l": "jLeftHip_rotx",
+    "ankle_inversion_l": "jLeftAnkle_rotx",
+    "shoulder_abduction_r": "jRightShoulder_rotx",
+    "shoulder_abduction_l": "jLeftShoulder_rotx",
+}
+FRONTAL_LEG_JOINTS = ("hip_abduction_r", "ankle_inversion_r", "hip_abduction_l", "ankle_inversion_l")
+FRONTAL_ARM_JOINTS = ("shoulder_abduction_r", "shoulder_abduction_l")
 #: Fixed at ±90° (as a rotated body frame) so the arms hang down instead of the URDF's T-pose.
 ARM_LOWERING_JOINTS = {"jRightShoulder_rotx": +np.pi / 2, "jLeftShoulder_rotx": -np.pi / 2}
+#: rad of adduction past the lowered arm, when the shoulders' abduction is a joint: the URDF's limit is the arm
+#: against the trunk in its T-pose frame, but an arm flexed forward on a crutch crosses in front of it (30°)
+ARM_ADDUCTION_ROOM = 0.52
 REQUIRED_JOINTS = tuple(JOINTS.values()) + tuple(ARM_LOWERING_JOINTS)
 REQUIRED_LINKS = ("Pelvis", "RightUpperLeg", "LeftUpperLeg", "RightLowerLeg", "LeftLowerLeg", "RightFoot",
                   "LeftFoot", "RightForeArm", "LeftForeArm")
@@ -89,6 +117,10 @@ class ExoConfig:
     hip_torque: float = 100.0
     knee_torque: float = 100.0
     ankle_torque: float = 80.0
+    #: the frontal-plane motors (``ModelConfig.frontal_plane``): peak hip abduction moments of level walking are
+    #: ≈1 N·m/kg, ankle inversion ≈0.3 N·m/kg (Winter); exoskeletons that actuate them (Atalante) are of this size
+    hip_abduction_torque: float = 100.0
+    ankle_inversion_torque: float = 40.0
 
     @property
     def total_mass(self) -> float:
@@ -166,6 +198,10 @@ class ModelConfig:
     #: post-solver no-slip iterations; not needed with elliptic cones at impratio 100 (crutch-tip creep in 4 s
     #: of quiet standing 0.07 mm without), and 0 keeps the physics ~40 % faster
     noslip_iterations: int = 0
+    #: False: the paper's ten sagittal joints. True: also hip ab/adduction and ankle inversion/eversion
+    #: (exoskeleton motors, as Atalante's) and shoulder ab/adduction (the arm's motor), ``FRONTAL_JOINTS``: the
+    #: body can shift its weight over the stance foot and place the crutches wider (docs/paper.md, frontal plane)
+    frontal_plane: bool = False
     exo: ExoConfig = field(default_factory=ExoConfig)
     crutch: CrutchConfig = field(default_factory=CrutchConfig)
     springs: SpringConfig = field(default_factory=SpringConfig)
@@ -258,16 +294,22 @@ def _load_human(cfg: ModelConfig) -> mujoco.MjSpec:
     except Exception as e:  # MuJoCo's parser error: keep its first line
         raise ModelError(f"{path}: MuJoCo cannot parse the URDF ({str(e).splitlines()[0]})") from None
     spec.modelname = f"exocrutch_{path.stem}"
-    keep = set(JOINTS.values())
+    kept = {**JOINTS, **(FRONTAL_JOINTS if cfg.frontal_plane else {})}
+    missing = [n for n in kept.values() if spec.joint(n) is None]
+    if missing:
+        raise ModelError(f"{path}: subject lacks joint(s) {', '.join(missing)} (frontal_plane=True needs them)")
     for joint in list(spec.joints):
         name = joint.name
-        if name in keep:
-            continue
-        body = joint.parent
-        if name in ARM_LOWERING_JOINTS:  # fix as a rotated frame: arms hang down
-            body.quat = _quat_axis([1, 0, 0], ARM_LOWERING_JOINTS[name])
-        spec.delete(joint)
-    for short, name in JOINTS.items():
+        if name in ARM_LOWERING_JOINTS:  # a rotated frame: arms hang down (and turn from there if kept)
+            joint.parent.quat = _quat_axis([1, 0, 0], ARM_LOWERING_JOINTS[name])
+            lo, hi = np.asarray(joint.range) - ARM_LOWERING_JOINTS[name]
+            joint.range = [lo, hi + ARM_ADDUCTION_ROOM] if hi <= 1e-3 else [lo - ARM_ADDUCTION_ROOM, hi]
+        if name not in kept.values():
+            spec.delete(joint)
+        elif name in FRONTAL_JOINTS.values() and joint.parent.mass == 0:  # a massless link between two axes
+            joint.parent.mass, joint.parent.inertia = 1e-3, [1e-6, 1e-6, 1e-6]
+            joint.parent.explicitinertial = True
+    for short, name in kept.items():
         j = spec.joint(name)
         # the URDF's effort="30" becomes actfrcrange=±30 and would silently cap the exoskeleton motors
         j.actfrclimited = mujoco.mjtLimited.mjLIMITED_FALSE
@@ -413,6 +455,9 @@ JOINT_CHILD_SEGMENT = {"hip": "thigh", "knee": "shank", "ankle": "foot", "should
 
 def _rename_joints(spec: mujoco.MjSpec) -> None:
     """Short joint names, and the moving bodies named after their segment (thigh_r, shank_r, foot_r, ...)."""
+    for short, name in FRONTAL_JOINTS.items():
+        if spec.joint(name) is not None:
+            spec.joint(name).name = short
     for short, name in JOINTS.items():
         joint = spec.joint(name)
         joint.name = short
@@ -422,9 +467,12 @@ def _rename_joints(spec: mujoco.MjSpec) -> None:
 
 def _add_actuators(spec: mujoco.MjSpec, cfg: ModelConfig) -> None:
     limits = {"hip": cfg.exo.hip_torque, "knee": cfg.exo.knee_torque, "ankle": cfg.exo.ankle_torque,
-              "shoulder": cfg.arm_shoulder_torque, "elbow": cfg.arm_elbow_torque}
-    for short in LEG_JOINTS + ARM_JOINTS:
-        lim = limits[short.split("_")[0]]
+              "shoulder": cfg.arm_shoulder_torque, "elbow": cfg.arm_elbow_torque,
+              "hip_abduction": cfg.exo.hip_abduction_torque, "ankle_inversion": cfg.exo.ankle_inversion_torque,
+              "shoulder_abduction": cfg.arm_shoulder_torque}
+    frontal = (FRONTAL_LEG_JOINTS + FRONTAL_ARM_JOINTS) if cfg.frontal_plane else ()
+    for short in LEG_JOINTS + ARM_JOINTS + frontal:
+        lim = limits[short.rsplit("_", 1)[0]]
         spec.add_actuator(name=short, target=short, trntype=mujoco.mjtTrn.mjTRN_JOINT,
                           ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE, ctrlrange=[-lim, lim], gear=[1, 0, 0, 0, 0, 0])
 
@@ -604,25 +652,48 @@ def build_model(cfg: ModelConfig | None = None) -> mujoco.MjModel:
 class Indices:
     """Addresses into qpos/qvel/ctrl of the named joints and springs of a compiled model."""
 
-    joint_qpos: np.ndarray  # the 10 hinge joints, order of JOINTS
+    joint_qpos: np.ndarray  # the hinge joints, order of joint_names(model): the 10 of JOINTS first
     joint_qvel: np.ndarray
     spring_qpos: np.ndarray  # the 10 slides, order of SPRINGS
     spring_qvel: np.ndarray
     spring_stiffness: np.ndarray
     spring_geoms: np.ndarray
-    actuators: np.ndarray  # order LEG_JOINTS + ARM_JOINTS
+    actuators: np.ndarray  # order leg_joint_names(model) + arm_joint_names(model)
+    n_leg_actuators: int  # the first this many of ``actuators`` drive the legs
 
     @classmethod
     def of(cls, model: mujoco.MjModel) -> "Indices":
-        j = [model.joint(n) for n in JOINTS]
+        j = [model.joint(n) for n in joint_names(model)]
         s = [model.joint(n) for n in SPRINGS]
+        legs = leg_joint_names(model)
         return cls(
             joint_qpos=np.array([x.qposadr[0] for x in j]), joint_qvel=np.array([x.dofadr[0] for x in j]),
             spring_qpos=np.array([x.qposadr[0] for x in s]), spring_qvel=np.array([x.dofadr[0] for x in s]),
             spring_stiffness=np.array([model.jnt_stiffness[x.id] for x in s]),
             spring_geoms=np.array([model.geom(n).id for n in SPRINGS]),
-            actuators=np.array([model.actuator(n).id for n in LEG_JOINTS + ARM_JOINTS]),
+            actuators=np.array([model.actuator(n).id for n in legs + arm_joint_names(model)]),
+            n_leg_actuators=len(legs),
         )
+
+
+def has_frontal_plane(model: mujoco.MjModel) -> bool:
+    """Whether a compiled model has the frontal-plane joints (``ModelConfig.frontal_plane``)."""
+    return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, FRONTAL_LEG_JOINTS[0]) >= 0
+
+
+def joint_names(model: mujoco.MjModel) -> tuple[str, ...]:
+    """The model's hinge joints in the order of every joint array: ``JOINTS``, then ``FRONTAL_JOINTS`` if any."""
+    return tuple(JOINTS) + (tuple(FRONTAL_JOINTS) if has_frontal_plane(model) else ())
+
+
+def leg_joint_names(model: mujoco.MjModel) -> tuple[str, ...]:
+    """The exoskeleton's motors: ``LEG_JOINTS``, then the frontal leg joints if the model has them."""
+    return LEG_JOINTS + (FRONTAL_LEG_JOINTS if has_frontal_plane(model) else ())
+
+
+def arm_joint_names(model: mujoco.MjModel) -> tuple[str, ...]:
+    """The arms' motors: ``ARM_JOINTS``, then the shoulders' abduction if the model has it."""
+    return ARM_JOINTS + (FRONTAL_ARM_JOINTS if has_frontal_plane(model) else ())
 
 
 def spring_forces(model: mujoco.MjModel, data: mujoco.MjData, idx: Indices | None = None) -> np.ndarray:
@@ -662,16 +733,17 @@ def stand(model: mujoco.MjModel, seconds: float = 5.0, kp=(1500.0, 300.0), kd=(6
     m = copy_model(model)
     idx = Indices.of(m)
     key = m.key("stand").id
-    order = [list(JOINTS).index(n) for n in LEG_JOINTS + ARM_JOINTS]
-    ids = [m.joint(n).id for n in LEG_JOINTS + ARM_JOINTS]
-    m.jnt_stiffness[ids] = [kp[0]] * 6 + [kp[1]] * 4
-    m.dof_damping[idx.joint_qvel[order]] = [kd[0]] * 6 + [kd[1]] * 4
+    legs, arms = leg_joint_names(m), arm_joint_names(m)
+    order = [list(joint_names(m)).index(n) for n in legs + arms]
+    ids = [m.joint(n).id for n in legs + arms]
+    m.jnt_stiffness[ids] = [kp[0]] * len(legs) + [kp[1]] * len(arms)
+    m.dof_damping[idx.joint_qvel[order]] = [kd[0]] * len(legs) + [kd[1]] * len(arms)
     m.qpos_spring[idx.joint_qpos] = m.key_qpos[key][idx.joint_qpos]
     data = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, data, key)
     n = int(round(seconds / m.opt.timestep))
     k = len(SPRINGS)
-    rec = np.zeros((n, 2 + 2 * k + 10))
+    rec = np.zeros((n, 2 + 2 * k + len(order)))
     for i in range(n):
         mujoco.mj_step(m, data)
         rec[i, 0], rec[i, 1] = data.time, data.qpos[2]
@@ -703,7 +775,7 @@ def summary(model: mujoco.MjModel, cfg: ModelConfig | None = None) -> str:
     lines.append("bodies (after fusing static children): " + ", ".join(
         f"{model.body(i).name}={model.body_mass[i]:.2f}" for i in range(1, model.nbody)))
     lines.append("joints:")
-    for short in JOINTS:
+    for short in joint_names(model):
         j = model.joint(short)
         lo, hi = model.jnt_range[j.id]
         lines.append(f"  {short:11s} range [{lo:+.4f}, {hi:+.4f}] rad ([{np.degrees(lo):+.0f}, {np.degrees(hi):+.0f}]°)"

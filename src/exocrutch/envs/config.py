@@ -42,6 +42,9 @@ class EnvConfig:
     #: m between each crutch tip and the foot's outer edge; None: the model's clinical fit (5 cm). Wider
     #: tips (the tripod position) widen the support triangle when a foot is lifted
     crutch_tip_lateral: float | None = None
+    #: the model's frontal-plane joints (``ModelConfig.frontal_plane``: hip ab/adduction, ankle inversion, shoulder
+    #: abduction, each a motor the policy drives); False: the paper's ten sagittal joints
+    frontal_plane: bool = False
     frame_skip: int = 5  # physics steps of 2 ms per action: 100 Hz control
     arm_control: str = "policy"  # "policy": the action includes the 4 arm torques; "pd": arms held by a PD
     #: "torque": the action is the motor torques (the paper). "pd": the action is joint-angle targets about the
@@ -56,6 +59,9 @@ class EnvConfig:
     #: reference gait keeps the steps the reference's (the policy cannot cancel a swing), as an exoskeleton
     #: replaying its trajectory, while the arms keep ``pd_action_scale`` to balance on the crutches
     pd_leg_action_scale: float | None = None
+    #: rad per unit action for the frontal-plane joints (``frontal_plane``), legs and arms: small, since a
+    #: sideways sway of the targets at 100 Hz rolls the body off its feet
+    pd_frontal_action_scale: float = 0.02
     arm_pd_stiffness: float = 300.0  # N·m/rad, only with arm_control="pd"
     arm_pd_damping: float = 15.0  # N·m·s/rad
     reset_noise_scale: float = 0.01  # uniform noise on joint angles [rad] and velocities [rad/s] at reset
@@ -90,6 +96,10 @@ class EnvConfig:
     #: uncompressed, as the feet). A probe of whether the feet's sink under load presses the planted tips into
     #: their springs (docs/paper.md, "frontal plane": it hardly does; the arms' PD is compliant)
     crutch_rise: float = 0.0
+    #: m; with ``frontal_plane``, the reference shifts the pelvis sideways over the stance foot, by this much at
+    #: the middle of each foot's swing (``reference.lateral_sway``), so the stance foot carries the weight the
+    #: crutches carry in the sagittal model (docs/paper.md, frontal plane)
+    lateral_sway: float = 0.0
     reference_state_init: bool = True  # reset at a random phase of the reference (DeepMimic's RSI)
     #: with a reference: the observation ends with sin, cos of the gait phase (False: the policy must infer
     #: the phase from the body's state; for the ablation)
@@ -109,10 +119,10 @@ class EnvConfig:
     preset: str = field(default="paper", compare=False)
 
     NONNEGATIVE = ("frame_skip", "arm_pd_stiffness", "arm_pd_damping", "pd_leg_stiffness", "pd_leg_damping",
-                   "pd_arm_stiffness", "pd_arm_damping", "pd_action_scale", "reset_noise_scale", "c_walk",
+                   "pd_arm_stiffness", "pd_arm_damping", "pd_action_scale", "pd_frontal_action_scale", "reset_noise_scale", "c_walk",
                    "crutch_contact_threshold", "step_length", "foot_lift", "crutch_lift", "pelvis_drop",
                    "imitation_sigma", "end_effector_sigma", "support_load_bw",
-                   "support_stance_bw", "swing_clearance")
+                   "support_stance_bw", "swing_clearance", "lateral_sway")
 
     def __post_init__(self):
         for name in self.NONNEGATIVE:
@@ -147,6 +157,11 @@ class EnvConfig:
         if self.reference is not None and not (self.step_length > 0 and self.imitation_sigma > 0):
             raise EnvConfigError(f"step_length={self.step_length} and imitation_sigma={self.imitation_sigma} "
                                  "must be > 0")
+        if self.lateral_sway > 0 and not self.frontal_plane:
+            raise EnvConfigError(f"lateral_sway={self.lateral_sway} needs frontal_plane=True (the sagittal model "
+                                 "cannot move sideways)")
+        if not isinstance(self.frontal_plane, bool):
+            raise EnvConfigError(f"frontal_plane={self.frontal_plane!r} is not allowed: it must be true or false")
         if self.crutch_force_exponent not in (1, 2):
             raise EnvConfigError(f"crutch_force_exponent={self.crutch_force_exponent!r} is not 1 or 2")
         object.__setattr__(self, "healthy_z_range", (float(lo), float(hi)))

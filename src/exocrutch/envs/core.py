@@ -18,17 +18,19 @@ from mujoco import rollout as mj_rollout
 from exocrutch.envs.config import EnvConfig
 from exocrutch.envs.reference import build_reference, in_stance, support_places, swing_lift
 from exocrutch.envs.rewards import foot_flat, reward_terms
-from exocrutch.model import (ARM_JOINTS, JOINTS, LEG_JOINTS, SPRINGS, Indices, ModelConfig, build_model, copy_model,
-                             load_compiled, total_mass)
+from exocrutch.model import (FRONTAL_JOINTS, JOINTS, SPRINGS, Indices, ModelConfig, arm_joint_names, build_model, copy_model, joint_names,
+                             leg_joint_names, load_compiled, total_mass)
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
 
 @functools.lru_cache(maxsize=8)
-def _compiled(urdf: str | None, xml_file: str | None, crutch_tip_lateral: float | None = None) -> mujoco.MjModel:
+def _compiled(urdf: str | None, xml_file: str | None, crutch_tip_lateral: float | None = None,
+              frontal_plane: bool = False) -> mujoco.MjModel:
     if xml_file is not None:
         return load_compiled(xml_file)
-    cfg = ModelConfig() if urdf is None else ModelConfig(urdf=urdf)
+    cfg = ModelConfig(frontal_plane=frontal_plane) if urdf is None else ModelConfig(urdf=urdf,
+                                                                                   frontal_plane=frontal_plane)
     if crutch_tip_lateral is not None:  # the crutch tips placed wider: the fit follows
         cfg = cfg.replace(crutch=dataclasses.replace(cfg.crutch, tip_lateral=crutch_tip_lateral))
     return build_model(cfg)
@@ -36,18 +38,19 @@ def _compiled(urdf: str | None, xml_file: str | None, crutch_tip_lateral: float 
 
 def compiled_model(cfg: EnvConfig) -> mujoco.MjModel:
     """The (cached, shared: copy before editing) compiled model of ``cfg``."""
-    return _compiled(cfg.urdf, cfg.xml_file, cfg.crutch_tip_lateral)
+    return _compiled(cfg.urdf, cfg.xml_file, cfg.crutch_tip_lateral, cfg.frontal_plane)
 
 
 #: the EnvConfig fields the reference gait depends on (besides the model)
 REFERENCE_FIELDS = ("reference", "step_length", "desired_velocity", "foot_lift", "crutch_lift", "pelvis_drop",
-                    "crutch_shift", "foot_shift", "crutch_rise")
+                    "crutch_shift", "foot_shift", "crutch_rise", "lateral_sway")
 
 
 @functools.lru_cache(maxsize=8)
-def _reference(urdf: str | None, xml_file: str | None, crutch_tip_lateral: float | None, plan: tuple):
-    cfg = EnvConfig(urdf=urdf, xml_file=xml_file, crutch_tip_lateral=crutch_tip_lateral, action_mode="pd",
-                    **dict(zip(REFERENCE_FIELDS, plan)))
+def _reference(urdf: str | None, xml_file: str | None, crutch_tip_lateral: float | None, frontal_plane: bool,
+               plan: tuple):
+    cfg = EnvConfig(urdf=urdf, xml_file=xml_file, crutch_tip_lateral=crutch_tip_lateral,
+                    frontal_plane=frontal_plane, action_mode="pd", **dict(zip(REFERENCE_FIELDS, plan)))
     return build_reference(compiled_model(cfg), cfg)
 
 
@@ -55,7 +58,7 @@ def reference_gait(cfg: EnvConfig):
     """The reference gait of ``cfg`` (solved once per model and plan, then cached), or None."""
     if cfg.reference is None:
         return None
-    return _reference(cfg.urdf, cfg.xml_file, cfg.crutch_tip_lateral,
+    return _reference(cfg.urdf, cfg.xml_file, cfg.crutch_tip_lateral, cfg.frontal_plane,
                       tuple(getattr(cfg, f) for f in REFERENCE_FIELDS))
 
 
@@ -64,16 +67,17 @@ def load_model(cfg: EnvConfig) -> mujoco.MjModel:
     model = copy_model(compiled_model(cfg))
     if cfg.arm_control == "pd":  # springs about the standing pose, damping integrated implicitly
         key = model.key("stand").id
-        for name in ARM_JOINTS:
+        for name in arm_joint_names(model):
             j = model.joint(name)
             model.jnt_stiffness[j.id] = cfg.arm_pd_stiffness
             model.dof_damping[j.dofadr[0]] = cfg.arm_pd_damping
             model.qpos_spring[j.qposadr[0]] = model.key_qpos[key][j.qposadr[0]]
     if cfg.action_mode == "pd":  # position servos: force = kp (target − q) − kd q̇, clipped to the torque limit
-        actuated = LEG_JOINTS + (ARM_JOINTS if cfg.arm_control == "policy" else ())
+        legs = leg_joint_names(model)
+        actuated = legs + (arm_joint_names(model) if cfg.arm_control == "policy" else ())
         for name in actuated:
             a = model.actuator(name).id
-            leg = name in LEG_JOINTS
+            leg = name in legs
             kp = cfg.pd_leg_stiffness if leg else cfg.pd_arm_stiffness
             kd = cfg.pd_leg_damping if leg else cfg.pd_arm_damping
             limit = model.actuator_ctrlrange[a, 1]
@@ -91,19 +95,20 @@ OBSERVED_BODIES = ("Pelvis", "thigh_r", "shank_r", "foot_r", "thigh_l", "shank_l
                    "forearm_r", "upper_arm_l", "forearm_l")
 
 
-def observation_layout(n_act: int, gait_clock: bool = False) -> list[tuple[str, int, str]]:
+def observation_layout(n_act: int, gait_clock: bool = False,
+                       joints: tuple[str, ...] = tuple(JOINTS)) -> list[tuple[str, int, str]]:
     """(name, size, units) of each observation slice, in order (§II-C, plus root height and linear velocity,
-    and the gait clock with a reference gait)."""
-    n_bodies = len(OBSERVED_BODIES)
+    and the gait clock with a reference gait); ``joints``: the model's ``joint_names``."""
+    n_bodies, n_joints = len(OBSERVED_BODIES), len(joints)
     clock = [("gait_clock", 2, "sin, cos of 2π·phase of the reference gait")] if gait_clock else []
     return [
         ("root_quaternion", 4, "unit quaternion (w, x, y, z), world frame"),
         ("root_height", 1, "m"),
-        ("joint_angles", 10, "rad, order " + ", ".join(JOINTS)),
+        ("joint_angles", n_joints, "rad, order " + ", ".join(joints)),
         ("spring_displacements", 10, "m, compression positive, order " + ", ".join(SPRINGS)),
         ("root_linear_velocity", 3, "m/s, world frame"),
         ("root_angular_velocity", 3, "rad/s, pelvis frame"),
-        ("joint_velocities", 10, "rad/s"),
+        ("joint_velocities", n_joints, "rad/s"),
         ("spring_velocities", 10, "m/s"),
         ("com_inertia", 10 * n_bodies, "MuJoCo cinert of " + ", ".join(OBSERVED_BODIES) + " (kg·m², kg·m, kg)"),
         ("com_velocity", 6 * n_bodies, "MuJoCo cvel of the same bodies (rad/s, m/s)"),
@@ -122,7 +127,8 @@ class Sim:
         self.n = num_envs
         self.idx = Indices.of(self.model)
         m = self.model
-        self.actuated = self.idx.actuators if cfg.arm_control == "policy" else self.idx.actuators[:6]
+        self.joints = joint_names(m)
+        self.actuated = self.idx.actuators if cfg.arm_control == "policy" else self.idx.actuators[:self.idx.n_leg_actuators]
         self.n_act = len(self.actuated)
         # torque limits (in pd mode the ctrlrange is free and the limit is the actuator's forcerange)
         self.limits = np.where(m.actuator_forcelimited[self.actuated] > 0, m.actuator_forcerange[self.actuated, 1],
@@ -136,7 +142,10 @@ class Sim:
             self._kd = -m.actuator_biasprm[self.actuated, 2].copy()
             self._target0 = m.key_qpos[m.key("stand").id][self._act_qpos]
             leg = cfg.pd_action_scale if cfg.pd_leg_action_scale is None else cfg.pd_leg_action_scale
-            self._action_scale = np.array([leg if jn_ in LEG_JOINTS else cfg.pd_action_scale for jn_ in jn])
+            legs = leg_joint_names(m)
+            scale = {n: leg if n in legs else cfg.pd_action_scale for n in jn}
+            scale.update({n: cfg.pd_frontal_action_scale for n in jn if n in FRONTAL_JOINTS})
+            self._action_scale = np.array([scale[n] for n in jn])
         self.dt = m.opt.timestep * cfg.frame_skip
         self.nstate = mujoco.mj_stateSize(m, STATE_SPEC)
         self.num_threads = min(num_threads, num_envs)
@@ -162,9 +171,9 @@ class Sim:
         self.sole_height = np.zeros((self.n, 2))  # right, left: the lowest point of each foot's contact spheres
         self._sphere_radius = m.geom_size[self.idx.spring_geoms[:8], 0]
         if self.ref is not None:  # reference columns of the actuated joints, in actuator order
-            self._ref_cols = np.array([list(JOINTS).index(m.actuator(int(a)).name) for a in self.actuated])
+            self._ref_cols = np.array([self.joints.index(m.actuator(int(a)).name) for a in self.actuated])
         self.has_clock = self.ref is not None and cfg.gait_clock
-        self.obs_dim = sum(size for _, size, _ in observation_layout(self.n_act, self.has_clock))
+        self.obs_dim = sum(size for _, size, _ in observation_layout(self.n_act, self.has_clock, self.joints))
         self.body_weight = total_mass(m) * float(np.linalg.norm(m.opt.gravity))
         # state layout: [time, qpos, qvel, act, ...]
         self.q0, self.v0 = 1, 1 + m.nq
@@ -209,6 +218,8 @@ class Sim:
         s[self.q0 + 2] = ref.root_height
         s[self.q0 + 3:self.q0 + 7] = ref.root_quat
         s[self.v0] = ref.velocity
+        y, vy = ref.pelvis_lateral(self.phase[i])  # the feet's midline on y = 0
+        s[self.q0 + 1], s[self.v0 + 1] = y, vy
 
     def pd_targets(self, action: np.ndarray) -> np.ndarray:
         """Joint-angle targets of the PD motors: the standing pose, or the reference gait one control step
@@ -310,7 +321,7 @@ class Sim:
         w, x, y, z = qp[:, 3], qp[:, 4], qp[:, 5], qp[:, 6]
         # forward lean of the trunk: the pelvis z axis' tilt toward +x (rotation about +y), positive forward
         pitch = np.arctan2(2 * (x * z + w * y), 1 - 2 * (x * x + y * y))
-        j = {name: qp[:, self.idx.joint_qpos[k]] for k, name in enumerate(JOINTS)}
+        j = {name: qp[:, self.idx.joint_qpos[k]] for k, name in enumerate(self.joints)}
         d = qp[:, self.idx.spring_qpos]
         forces = d * self.idx.spring_stiffness
         crutch_force = forces[:, -2:]

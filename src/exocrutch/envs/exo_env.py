@@ -49,12 +49,15 @@ class ExoCrutchEnv(gym.Env):
 
     With ``action_mode="pd"`` (the ``tuned`` preset) each action is instead a joint-angle target,
     ``q_stand + pd_action_scale·a`` [rad], tracked by a PD inside the motor and clipped to the same torque limit.
+    With ``frontal_plane=True`` six motors follow: hip ab/adduction and ankle inversion (10–13, ±100/±40 N·m,
+    right then left) and the shoulders' abduction (14–15, ±40 N·m), ``pd_frontal_action_scale`` rad per unit.
 
     **Observation** (``Box(-inf, inf, (237,))`` with arm torques, 233 without); ``observation_layout()``
     gives each slice's name, size and units: root quaternion (4), root height (1), the ten joint angles (10),
     the ten contact springs' displacements (10), root linear (3) and angular (3) velocity, joint velocities (10),
     spring velocities (10), CoM-based inertia ``cinert`` (110) and velocity ``cvel`` (66) of the eleven
-    segments, and the motor torques (10).
+    segments, and the motor torques (10). With ``frontal_plane=True``: 16 joint angles, joint velocities and
+    motor torques (257 with the gait clock).
 
     **Reward** (eq. 18): the sum of nine terms, each in ``info["reward_<term>"]``:
 
@@ -144,7 +147,7 @@ class ExoCrutchEnv(gym.Env):
 
     @property
     def observation_layout(self):
-        return observation_layout(self.sim.n_act, self.sim.has_clock)
+        return observation_layout(self.sim.n_act, self.sim.has_clock, self.sim.joints)
 
     # ------------------------------------------------------------------ the MuJoCo state
     def set_state(self, qpos, qvel) -> None:

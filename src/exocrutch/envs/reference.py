@@ -11,7 +11,9 @@ planned in Cartesian space and solved for the ten joints:
   stance stays where it landed, one in swing moves one stride (``2·step_length``) forward along a
   minimum-jerk path, lifted by ``sin²`` to ``foot_lift`` / ``crutch_lift`` at mid-swing;
 * feet stay flat (eqs. 11–12: foot pitch 0) and the supports' mean positions relative to the pelvis are the
-  ``stand`` keyframe's, so the gait oscillates about the fitted standing pose.
+  ``stand`` keyframe's, so the gait oscillates about the fitted standing pose;
+* with the frontal-plane joints (``ModelConfig.frontal_plane``) the pelvis also sways sideways, over the stance
+  foot in each foot's swing (``lateral_sway``), the feet flat in roll too and every support keeping its track.
 
 Damped Gauss–Newton on the joints (MuJoCo Jacobians) solves each of ``samples`` phases from the previous one.
 """
@@ -23,22 +25,24 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from exocrutch.model import JOINTS
+from exocrutch.model import has_frontal_plane, joint_names
 
 #: the supports in reference order, and where each one's swing starts in the cycle (four-point gait)
 SUPPORTS = ("foot_r", "foot_l", "crutch_r", "crutch_l")
 SWING_START = {"crutch_r": 0.0, "foot_l": 0.25, "crutch_l": 0.5, "foot_r": 0.75}
 SWING_SHARE = 0.25
+#: the middle of the left foot's swing, where the sway has the pelvis furthest over the right foot
+SWAY_PEAK_RIGHT = SWING_START["foot_l"] + SWING_SHARE / 2
 #: rad, the IK's initial guess for elbows and knees: on the bent side of their singular straight position
 ELBOW_START, KNEE_START = 0.9, 0.4
 
 
 @dataclass(frozen=True)
 class GaitReference:
-    """One gait cycle sampled at ``phase`` (K,): joint angles and velocities in ``model.JOINTS`` order (K, 10),
-    the supports' places (K, 4, 2) in ``SUPPORTS`` order — forward from the pelvis and height above the floor
-    of each foot's ankle and crutch tip's sphere centre [m] —, the pelvis height, its orientation (w, x, y, z)
-    and forward speed."""
+    """One gait cycle sampled at ``phase`` (K,): joint angles and velocities in ``model.joint_names`` order
+    (K, n_joints), the supports' places (K, 4, 2) in ``SUPPORTS`` order — forward from the pelvis and height
+    above the floor of each foot's ankle and crutch tip's sphere centre [m] —, the pelvis height, its
+    orientation (w, x, y, z), forward speed and sideways sway (``lateral_sway``)."""
 
     phase: np.ndarray
     joints: np.ndarray
@@ -48,6 +52,11 @@ class GaitReference:
     root_quat: np.ndarray
     velocity: float
     period: float
+    sway: float = 0.0
+
+    def pelvis_lateral(self, phase) -> tuple[np.ndarray, np.ndarray]:
+        """The pelvis' sideways place [m] and speed [m/s] at ``phase`` (N,), relative to the feet's midline."""
+        return lateral_sway(phase, self.sway), lateral_sway_rate(phase, self.sway) / self.period
 
     def at(self, phase) -> tuple[np.ndarray, np.ndarray]:
         """Joint angles and velocities at ``phase`` (array (N,) in [0, 1)), linearly interpolated, periodic."""
@@ -88,6 +97,17 @@ def swing_lift(phase) -> np.ndarray:
     return np.where(tau < 1.0, np.sin(np.pi * np.minimum(tau, 1.0)) ** 2, 0.0)
 
 
+def lateral_sway(phase, amplitude: float) -> np.ndarray:
+    """The pelvis' sideways place [m] relative to the feet's midline (+y left): −amplitude at the middle of the
+    left foot's swing (over the right foot), +amplitude at the middle of the right foot's, a cosine between."""
+    return -amplitude * np.cos(2 * np.pi * (np.asarray(phase, np.float64) - SWAY_PEAK_RIGHT))
+
+
+def lateral_sway_rate(phase, amplitude: float) -> np.ndarray:
+    """d lateral_sway / d phase [m per cycle]."""
+    return 2 * np.pi * amplitude * np.sin(2 * np.pi * (np.asarray(phase, np.float64) - SWAY_PEAK_RIGHT))
+
+
 def _swing_path(u: float, stride: float, lift: float) -> tuple[float, float]:
     """Forward offset from the stance mean and height of a support at ``u`` = phase since its swing began."""
     if u < SWING_SHARE:  # swing: minimum-jerk forward, sin² lift (swing_lift)
@@ -103,13 +123,16 @@ def _swing_path(u: float, stride: float, lift: float) -> tuple[float, float]:
     return world - pelvis - (stride - stride * mid), height
 
 
-def _targets(phase: float, stand: dict, stride: float, cfg) -> dict:
+def _targets(phase: float, stand: dict, stride: float, cfg, sway: float) -> dict:
+    """Each support's place relative to the pelvis at ``phase``; the pelvis sways by ``sway`` [m], the supports
+    keep their tracks."""
     out = {}
+    dy = -lateral_sway(phase, sway)
     for s in SUPPORTS:
         u = (phase - SWING_START[s]) % 1.0
         lift = cfg.foot_lift if s.startswith("foot") else cfg.crutch_lift
         dx, dz = _swing_path(u, stride, lift)
-        out[s] = stand[s] + np.array([dx, 0.0, dz])
+        out[s] = stand[s] + np.array([dx, dy, dz])
     return out
 
 
@@ -127,10 +150,13 @@ def support_places(model, data) -> np.ndarray:
 
 
 def _solve(model, data, root, targets, q, joint_qpos, joint_dof, iters: int = 60) -> np.ndarray:
-    """Joint angles putting each support's point on its (x, z) target with flat feet (damped Gauss–Newton)."""
-    jacp = np.zeros((3, model.nv))
-    lo, hi = model.jnt_range[[model.joint(n).id for n in JOINTS]].T
+    """Joint angles putting each support's point on its (x, z) target — (x, y, z) with the frontal-plane joints,
+    and the feet flat in roll too — with flat feet (damped Gauss–Newton)."""
+    jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+    lo, hi = model.jnt_range[[model.joint(n).id for n in joint_names(model)]].T
     legs = {"foot_r": [0, 1, 2], "foot_l": [3, 4, 5]}
+    frontal = has_frontal_plane(model)
+    axes = (0, 1, 2) if frontal else (0, 2)
     for _ in range(iters):
         data.qpos[:7] = root
         data.qpos[joint_qpos] = q
@@ -140,12 +166,16 @@ def _solve(model, data, root, targets, q, joint_qpos, joint_dof, iters: int = 60
         rows, res = [], []
         for s in SUPPORTS:
             if s.startswith("foot"):
-                mujoco.mj_jacBody(model, data, jacp, None, model.body(s).id)
+                mujoco.mj_jacBody(model, data, jacp, jacr, model.body(s).id)
             else:
                 mujoco.mj_jacGeom(model, data, jacp, None, model.geom(s).id)
-            for ax in (0, 2):
+            for ax in axes:
                 rows.append(jacp[ax, joint_dof].copy())
                 res.append(targets[s][ax] - pts[s][ax])
+            if frontal and s.startswith("foot"):  # flat in roll: the sole's normal has no sideways tilt
+                R = data.xmat[model.body(s).id].reshape(3, 3)
+                rows.append(jacr[0, joint_dof].copy())
+                res.append(-np.arctan2(R[2, 1], R[2, 2]))
         pitch = 2 * np.arctan2(root[5], root[3])  # trunk pitch of a pure-pitch root quaternion
         for s, idx in legs.items():  # flat foot: trunk pitch + hip + knee + ankle = 0 (eqs. 11–12)
             row = np.zeros(len(q))
@@ -166,8 +196,11 @@ def build_reference(model: mujoco.MjModel, cfg, samples: int = 200) -> GaitRefer
     key = model.key("stand").id
     mujoco.mj_resetDataKeyframe(model, data, key)
     mujoco.mj_kinematics(model, data)
-    joint_qpos = np.array([model.joint(n).qposadr[0] for n in JOINTS])
-    joint_dof = np.array([model.joint(n).dofadr[0] for n in JOINTS])
+    names = list(joint_names(model))
+    if cfg.lateral_sway > 0 and not has_frontal_plane(model):
+        raise ValueError(f"lateral_sway={cfg.lateral_sway} needs a model with the frontal-plane joints")
+    joint_qpos = np.array([model.joint(n).qposadr[0] for n in names])
+    joint_dof = np.array([model.joint(n).dofadr[0] for n in names])
     root = data.qpos[:7].copy()
     stand = {s: p - root[:3] for s, p in _points(model, data).items()}
     for s in SUPPORTS:  # the supports' mean places: crutches within the arms' reach, feet behind the CoM
@@ -176,7 +209,6 @@ def build_reference(model: mujoco.MjModel, cfg, samples: int = 200) -> GaitRefer
     # the crutch-tip distance from the shoulder is longest near 0.5 rad of elbow flexion; the standing pose
     # (0.35) is on the extended side, which cannot shorten the arm by a lowered pelvis: start bent (and the
     # knees, straight in the standing pose, where shortening the leg has no first-order solution)
-    names = list(JOINTS)
     for s, sign in (("r", 1.0), ("l", -1.0)):
         q[names.index(f"elbow_{s}")] = sign * ELBOW_START
         q[names.index(f"knee_{s}")] = KNEE_START
@@ -192,7 +224,7 @@ def build_reference(model: mujoco.MjModel, cfg, samples: int = 200) -> GaitRefer
     joints = np.zeros((samples, len(joint_qpos)))
     for _ in range(2):  # the second pass starts phase 0 from the end of the cycle: a periodic solution
         for k, p in enumerate(phases):
-            targets = {s: root[:3] + t for s, t in _targets(p, stand, stride, cfg).items()}
+            targets = {s: root[:3] + t for s, t in _targets(p, stand, stride, cfg, cfg.lateral_sway).items()}
             q = joints[k] = _solve(model, data, root, targets, q, joint_qpos, joint_dof)
     dphase = 1.0 / samples
     vel = (np.roll(joints, -1, 0) - np.roll(joints, 1, 0)) / (2 * dphase * period)
@@ -203,4 +235,5 @@ def build_reference(model: mujoco.MjModel, cfg, samples: int = 200) -> GaitRefer
         mujoco.mj_kinematics(model, data)
         points[k] = support_places(model, data)
     return GaitReference(phase=phases, joints=joints, joint_velocities=vel, points=points, root_height=float(root[2]),
-                         root_quat=root[3:7].copy(), velocity=float(cfg.desired_velocity), period=float(period))
+                         root_quat=root[3:7].copy(), velocity=float(cfg.desired_velocity), period=float(period),
+                         sway=float(cfg.lateral_sway))
