@@ -10,7 +10,7 @@ is the share that the geometry alone asks of the crutches; a policy can only go 
 of mass off the reference.
 
     python benchmarks/static_crutch_share.py [--lateral 0.05,0.15,0.25] [--phases 200] [--runs RUN...] [--crutch-rise H]
-                                             [--com-shift 0,0.02,0.04,0.06] [--sway 0,0.04,0.08]
+                                             [--com-shift 0,0.02,0.04,0.06] [--sway 0,0.04,0.08] [--foot-shift 0]
 
 Prints, per crutch-tip lateral offset (``EnvConfig.crutch_tip_lateral``), the minimum crutch load as % body
 weight: mean over the cycle, mean over the feet's swings (one foot and two crutches on the ground) and peak.
@@ -24,7 +24,8 @@ freedom would buy, which the paper's sagittal joints do not have (a hip ab/adduc
 the least share with the centre of mass moved the given distances sideways toward the stance foot while a foot
 swings (never past the foot's centre), on the preset's 15 cm tips. ``--sway`` answers it on the model with the
 frontal-plane joints (``frontal_plane``), posed on its reference with the pelvis swaying the given distances over
-the stance foot (``lateral_sway``), the supports on their tracks.
+the stance foot (``lateral_sway``), the supports on their tracks; ``--foot-shift`` places the reference's feet
+(``EnvConfig.foot_shift``, the `gait` preset's −0.06 m by default).
 """
 
 from __future__ import annotations
@@ -77,12 +78,15 @@ def toward(com_y: float, foot_y: float, shift: float) -> float:
     return com_y + np.clip(foot_y - com_y, -shift, shift)
 
 
-def cycle_shares(lateral: float, phases: int, com_shift: float = 0.0,
-                 sway: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+def cycle_shares(lateral: float, phases: int, com_shift: float = 0.0, sway: float | None = None,
+                 foot_shift: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Least crutch share at ``phases`` phases of the reference, and whether a foot swings there; with
     ``com_shift`` the centre of mass moved that far sideways toward the stance foot while the other swings; with
-    ``sway`` the model with the frontal-plane joints on its reference swaying that far (``lateral_sway``)."""
+    ``sway`` the model with the frontal-plane joints on its reference swaying that far (``lateral_sway``); with
+    ``foot_shift`` the reference's feet placed so (``EnvConfig.foot_shift``)."""
     frontal = {} if sway is None else {"frontal_plane": True, "lateral_sway": sway}
+    if foot_shift is not None:
+        frontal["foot_shift"] = foot_shift
     cfg = EnvConfig.from_preset("gait", crutch_tip_lateral=lateral, **frontal)
     model, ref = compiled_model(cfg), reference_gait(cfg)
     data = mujoco.MjData(model)
@@ -193,13 +197,14 @@ def print_com_shifts(shifts: list[float], phases: int) -> None:
               f"| {100 * np.max(shares[ok]):.1f} |")
 
 
-def print_sways(sways: list[float], phases: int) -> None:
-    lateral = EnvConfig.from_preset("gait").crutch_tip_lateral
+def print_sways(sways: list[float], phases: int, foot_shift: float | None) -> None:
+    cfg = EnvConfig.from_preset("gait")
+    lateral, feet = cfg.crutch_tip_lateral, cfg.foot_shift if foot_shift is None else foot_shift
     print(f"\n| frontal-plane model, pelvis sway over the stance foot | least crutch load, cycle mean (% BW) | "
-          f"in the feet's swings | peak |   (tips {100 * lateral:.0f} cm beside the feet)")
+          f"in the feet's swings | peak |   (tips {100 * lateral:.0f} cm beside the feet, foot_shift {feet:+.2f} m)")
     print("|---|---:|---:|---:|")
     for sway in sways:
-        shares, foot_swing = cycle_shares(lateral, phases, sway=sway)
+        shares, foot_swing = cycle_shares(lateral, phases, sway=sway, foot_shift=foot_shift)
         ok = ~np.isnan(shares)
         print(f"| {100 * sway:.0f} cm | {100 * np.mean(shares[ok]):.1f} | {100 * np.mean(shares[ok & foot_swing]):.1f} "
               f"| {100 * np.max(shares[ok]):.1f} |")
@@ -216,6 +221,8 @@ def main() -> None:
                     help="centre-of-mass shifts toward the stance foot [m], comma-separated, e.g. 0,0.02,0.04")
     ap.add_argument("--sway", default=None,
                     help="the frontal-plane model's reference sways [m] (lateral_sway), comma-separated, e.g. 0,0.04")
+    ap.add_argument("--foot-shift", type=float, default=None,
+                    help="with --sway: the reference's foot_shift [m] (default: the gait preset's)")
     args = ap.parse_args()
     try:
         laterals = [float(x) for x in args.lateral.split(",")]
@@ -246,7 +253,7 @@ def main() -> None:
     if shifts:
         print_com_shifts(shifts, args.phases)
     if sways:
-        print_sways(sways, args.phases)
+        print_sways(sways, args.phases, args.foot_shift)
     if args.runs:
         compare_runs(args.runs, args.phases, args.crutch_rise)
 

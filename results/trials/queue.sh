@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Train, choose and evaluate a trial version of the `gait` preset, baseline and w = 4e4 x seeds 0-4, two runs at
 # a time (one per core). Resumable: a run with selection.json is skipped, one with checkpoints resumed; a file
-# runs/PAUSE holds the next run back. Usage: bash results/trials/queue.sh v12|v13|v14|v15
+# runs/PAUSE holds the next run back. Usage: bash results/trials/queue.sh v12|v13|v14|v15|v16|v17 [SEEDS]
 #   v12: v10 + foot_support 6 (the support term raised for the feet only: each foot's share 2 -> 5, the
 #        crutches' 2 as in v10)
 #   v13: v12 + crutch tips 25 cm beside the feet (15 in v10-v12); stopped after seeds 0-1
@@ -10,6 +10,10 @@
 #   v15: v14 on the model with the frontal-plane joints (hip ab/adduction, ankle inversion, shoulder abduction),
 #        the reference swaying the pelvis 5 cm over the stance foot in each foot's swing, the frontal residuals
 #        0.02 rad per unit action (pd_frontal_action_scale; 0.1 rad, the legs' scale: no learning in 190 iterations)
+#   v16: v15 with the feet's mean place under the pelvis (foot_shift -0.06 -> 0): with the sway, the static least
+#        crutch load in the feet's swings falls from 16.0 to 8.7 % of body weight
+#   v17: v16 with the foot-slip weight 30 -> 60 (v16's agent 1 failed the verdict on foot slip alone, 1.2 cm/step,
+#        its loaded feet sliding sideways 5x as far as on the sagittal model)
 set -uo pipefail
 cd "$(dirname "$0")/../.."
 X=.venv/bin/exocrutch
@@ -19,7 +23,12 @@ case "${1:-}" in
   v14) SET=(--set env_kwargs.w_foot_support=6 --set env_kwargs.crutch_contact_threshold=0.0016) ;;
   v15) SET=(--set env_kwargs.w_foot_support=6 --set env_kwargs.crutch_contact_threshold=0.0016
             --set env_kwargs.frontal_plane=true --set env_kwargs.lateral_sway=0.05) ;;
-  *) echo "usage: bash results/trials/queue.sh v12|v13|v14|v15 (got '${1:-}')" >&2; exit 2 ;;
+  v16) SET=(--set env_kwargs.w_foot_support=6 --set env_kwargs.crutch_contact_threshold=0.0016
+            --set env_kwargs.frontal_plane=true --set env_kwargs.lateral_sway=0.05 --set env_kwargs.foot_shift=0) ;;
+  v17) SET=(--set env_kwargs.w_foot_support=6 --set env_kwargs.crutch_contact_threshold=0.0016
+            --set env_kwargs.frontal_plane=true --set env_kwargs.lateral_sway=0.05 --set env_kwargs.foot_shift=0
+            --set env_kwargs.w_foot_slip=60) ;;
+  *) echo "usage: bash results/trials/queue.sh v12|v13|v14|v15|v16|v17 [SEEDS] (got '${1:-}')" >&2; exit 2 ;;
 esac
 V=$1
 job() { w=$1; s=$2; d=runs/$V/w$w-s$s
@@ -32,6 +41,7 @@ job() { w=$1; s=$2; d=runs/$V/w$w-s$s
   fi
   $X select $d > runs/$V/sel-w$w-s$s.log 2>&1 && $X evaluate $d > runs/$V/eval-w$w-s$s.log 2>&1
   echo "$(date +%T) finished $d rc=$?"; }
-lane() { w=$1; for s in 0 1 2 3 4; do job $w $s; done; }
+SEEDS=${2:-0 1 2 3 4}
+lane() { w=$1; for s in $SEEDS; do job $w $s; done; }
 mkdir -p runs/$V
 lane 0 & lane 40000 & wait; echo done $(date)
