@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Train, choose and evaluate a trial version of the `gait` preset, baseline and w = 4e4 x seeds 0-4, two runs at
 # a time (one per core). Resumable: a run with selection.json is skipped, one with checkpoints resumed; a file
-# runs/PAUSE holds the next run back. Usage: bash results/trials/queue.sh v12|v13|v14|v15|v16|v17 [SEEDS]
+# runs/PAUSE holds the next run back. Usage: bash results/trials/queue.sh v12|v13|v14|v15|v16|v17|v18|v19 [SEEDS]
 #   v12: v10 + foot_support 6 (the support term raised for the feet only: each foot's share 2 -> 5, the
 #        crutches' 2 as in v10)
 #   v13: v12 + crutch tips 25 cm beside the feet (15 in v10-v12); stopped after seeds 0-1
@@ -13,7 +13,11 @@
 #   v16: v15 with the feet's mean place under the pelvis (foot_shift -0.06 -> 0): with the sway, the static least
 #        crutch load in the feet's swings falls from 16.0 to 8.7 % of body weight
 #   v17: v16 with the foot-slip weight 30 -> 60 (v16's agent 1 failed the verdict on foot slip alone, 1.2 cm/step,
-#        its loaded feet sliding sideways 5x as far as on the sagittal model)
+#        its loaded feet sliding sideways 5x as far as on the sagittal model); stopped at iteration 350, still falling
+#   v18: v16 with a 3 cm sway (lateral_sway 0.05 -> 0.03): less sideways motion of the loaded feet; the static
+#        least crutch load in the feet's swings 12.9 % of body weight (8.8 at 5 cm)
+#   v19: v18 with 0.26 m reference steps (step_length 0.24 -> 0.26; period 1.92 -> 2.08 s): v18's agent 1 walked
+#        on 0.197 m steps, just under the verdict's 0.20 m
 set -uo pipefail
 cd "$(dirname "$0")/../.."
 X=.venv/bin/exocrutch
@@ -28,7 +32,12 @@ case "${1:-}" in
   v17) SET=(--set env_kwargs.w_foot_support=6 --set env_kwargs.crutch_contact_threshold=0.0016
             --set env_kwargs.frontal_plane=true --set env_kwargs.lateral_sway=0.05 --set env_kwargs.foot_shift=0
             --set env_kwargs.w_foot_slip=60) ;;
-  *) echo "usage: bash results/trials/queue.sh v12|v13|v14|v15|v16|v17 [SEEDS] (got '${1:-}')" >&2; exit 2 ;;
+  v18) SET=(--set env_kwargs.w_foot_support=6 --set env_kwargs.crutch_contact_threshold=0.0016
+            --set env_kwargs.frontal_plane=true --set env_kwargs.lateral_sway=0.03 --set env_kwargs.foot_shift=0) ;;
+  v19) SET=(--set env_kwargs.w_foot_support=6 --set env_kwargs.crutch_contact_threshold=0.0016
+            --set env_kwargs.frontal_plane=true --set env_kwargs.lateral_sway=0.03 --set env_kwargs.foot_shift=0
+            --set env_kwargs.step_length=0.26) ;;
+  *) echo "usage: bash results/trials/queue.sh v12|v13|v14|v15|v16|v17|v18|v19 [SEEDS] (got '${1:-}')" >&2; exit 2 ;;
 esac
 V=$1
 job() { w=$1; s=$2; d=runs/$V/w$w-s$s
