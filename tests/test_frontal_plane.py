@@ -111,3 +111,16 @@ def test_frontal_env_observes_and_drives_sixteen_joints_and_starts_on_the_sway(f
     assert info["y_position"] == pytest.approx(float(lateral_sway(info["phase"], SWAY)), abs=1e-9)
     _, reward, term, _, info = env.step(np.zeros(16))
     assert not term and np.isfinite(reward)
+
+
+def test_gait_frontal_preset_is_gait_on_the_frontal_model_with_its_ppo_preset():
+    from exocrutch.ppo.cli import build_config
+
+    cfg, gait = EnvConfig.from_preset("gait_frontal"), EnvConfig.from_preset("gait")
+    assert cfg.frontal_plane and cfg.lateral_sway == 0.03 and cfg.step_length == 0.26 and cfg.foot_shift == 0.0
+    assert cfg.scales["foot_support"] == 6.0 and cfg.crutch_contact_threshold == 0.0016
+    assert cfg.reference == gait.reference and cfg.pd_leg_stiffness == gait.pd_leg_stiffness
+    ppo = build_config("gait_frontal")
+    assert ppo.env_kwargs["preset"] == "gait_frontal" and ppo.total_iterations == 500
+    env = ExoCrutchEnv(preset="gait_frontal")
+    assert env.action_space.shape == (16,) and env.sim.ref.period == pytest.approx(2 * 0.26 / 0.25)

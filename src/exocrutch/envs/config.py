@@ -214,3 +214,11 @@ PRESETS: dict[str, dict] = {
              "scales": {"walk": 5.0, "imitation": 5.0, "end_effector": 5.0, "support": 8.0, "foot_slip": 30.0,
                         "swing_clearance": 300.0}},  # v10 (docs/paper.md, "How the preset got here")
 }
+# Frontal-plane freedom, a trial not (yet) adopted (v19, docs/paper.md "How the preset got here"; seeds 0-2: agent 1
+# at 19-20 % of body weight on the crutches, but 4 of 6 policies walk, the others' feet slip): ``gait`` on the model
+# with hip ab/adduction, ankle inversion and shoulder abduction, the reference swaying the pelvis 3 cm over the
+# stance foot with the feet under the pelvis and 0.26 m steps; the foot term raised (v12) and eq. 17's threshold at
+# 5 % of body weight (v14).
+PRESETS["gait_frontal"] = {
+    **PRESETS["gait"], "frontal_plane": True, "lateral_sway": 0.03, "foot_shift": 0.0, "step_length": 0.26,
+    "crutch_contact_threshold": 0.0016, "scales": {**PRESETS["gait"]["scales"], "foot_support": 6.0}}
