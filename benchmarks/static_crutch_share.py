@@ -39,8 +39,7 @@ from scipy.optimize import lsq_linear
 
 from exocrutch.envs.config import EnvConfig
 from exocrutch.envs.core import compiled_model, reference_gait
-from exocrutch.envs.reference import SUPPORTS, SWING_START, in_stance
-from exocrutch.model import joint_names
+from exocrutch.envs.reference import SUPPORTS, SWING_START, in_stance, pose
 
 FOOT_SPHERES = ("heel_med", "heel_lat", "ball_med", "ball_lat")
 #: the balance rows outweigh the objective by this factor (equality constraints as heavy least-squares rows)
@@ -90,16 +89,12 @@ def cycle_shares(lateral: float, phases: int, com_shift: float = 0.0, sway: floa
     cfg = EnvConfig.from_preset("gait", crutch_tip_lateral=lateral, **frontal)
     model, ref = compiled_model(cfg), reference_gait(cfg)
     data = mujoco.MjData(model)
-    mujoco.mj_resetDataKeyframe(model, data, model.key("stand").id)
-    joint_qpos = [model.joint(n).qposadr[0] for n in joint_names(model)]
     groups = support_points(model)
     p = np.arange(phases) / phases
     stance = in_stance(p)
     shares = np.zeros(phases)
     for k in range(phases):
-        data.qpos[2], data.qpos[3:7] = ref.root_height, ref.root_quat
-        data.qpos[joint_qpos] = ref.joints_at(p[k : k + 1])[0]
-        mujoco.mj_kinematics(model, data)
+        pose(model, data, ref, p[k])
         mujoco.mj_comPos(model, data)
         ids = [g for s, grp in enumerate(groups) if stance[k, s] for g in grp]
         crutch = np.array([model.geom(g).name.startswith("crutch") for g in ids])

@@ -7,7 +7,7 @@ import pytest
 from exocrutch import model as M
 from exocrutch.envs import EnvConfig, EnvConfigError, ExoCrutchEnv
 from exocrutch.envs.core import compiled_model, reference_gait
-from exocrutch.envs.reference import SUPPORTS, in_stance, lateral_sway
+from exocrutch.envs.reference import SUPPORTS, in_stance, lateral_sway, pose
 
 SWAY = 0.05
 
@@ -29,16 +29,15 @@ def test_frontal_plane_adds_six_motors_and_keeps_the_paper_model():
         assert frontal.key_qpos[key][j.qposadr[0]] == 0.0
         lo, hi = frontal.jnt_range[j.id]
         assert lo < 0 < hi, name  # room to turn both ways from the standing pose
-    for kind in ("RightFoot", "LeftFoot"):  # the same standing pose: the feet where the sagittal model has them
-        np.testing.assert_allclose(_stand_xpos(frontal, kind), _stand_xpos(sagittal, kind), atol=1e-4)
+    for foot in ("foot_r", "foot_l"):  # the same standing pose: the feet where the sagittal model has them
+        np.testing.assert_allclose(_stand_xpos(frontal, foot), _stand_xpos(sagittal, foot), atol=1e-4)
 
 
 def _stand_xpos(model, body):
     d = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, d, model.key("stand").id)
     mujoco.mj_kinematics(model, d)
-    name = {"RightFoot": "foot_r", "LeftFoot": "foot_l"}[body]
-    return d.xpos[model.body(name).id].copy()
+    return d.xpos[model.body(body).id].copy()
 
 
 def test_swaying_reference_carries_the_pelvis_over_the_stance_foot_in_the_simulation():
@@ -65,10 +64,8 @@ def test_lateral_sway_needs_the_frontal_joints():
 def _places(model, ref, phase):
     """World (x, y, z) of each support's reference point, and each foot's roll, in the reference at ``phase``."""
     d = mujoco.MjData(model)
-    mujoco.mj_resetDataKeyframe(model, d, model.key("stand").id)
-    d.qpos[2], d.qpos[3:7] = ref.root_height, ref.root_quat
-    d.qpos[M.Indices.of(model).joint_qpos] = ref.at(np.array([phase]))[0][0]
-    mujoco.mj_kinematics(model, d)
+    pose(model, d, ref, phase)
+    mujoco.mj_comPos(model, d)
     out = {}
     for s in SUPPORTS:
         out[s] = (d.xpos[model.body(s).id] if s.startswith("foot") else d.geom_xpos[model.geom(s).id]).copy()
@@ -98,8 +95,7 @@ def test_swaying_reference_moves_the_pelvis_over_the_stance_foot_on_flat_feet(fr
     assert (places["foot_r"][1] - com[1]) == pytest.approx(places["foot_r"][1] - standing + SWAY, abs=0.01)
 
 
-def test_frontal_env_observes_and_drives_sixteen_joints_and_starts_on_the_sway(frontal):
-    cfg, ref, _ = frontal
+def test_frontal_env_observes_and_drives_sixteen_joints_and_starts_on_the_sway():
     env = ExoCrutchEnv(preset="gait", frontal_plane=True, lateral_sway=SWAY)
     layout = dict((n, s) for n, s, _ in env.observation_layout)
     assert layout["joint_angles"] == 16 and layout["joint_velocities"] == 16 and layout["actuator_forces"] == 16

@@ -7,7 +7,7 @@ import pytest
 from exocrutch import model as M
 from exocrutch.envs import EnvConfig, EnvConfigError, ExoCrutchEnv, ExoCrutchVectorEnv
 from exocrutch.envs.core import compiled_model, reference_gait
-from exocrutch.envs.reference import SUPPORTS, in_stance
+from exocrutch.envs.reference import SUPPORTS, in_stance, pose
 from exocrutch.envs import rewards as R
 from exocrutch.envs.rewards import TERMS
 
@@ -21,10 +21,7 @@ def gait():
 def _support_points(model, ref, phase):
     """World (x, z) of the feet (sole) and crutch tips (sphere bottom) in the reference pose at ``phase``."""
     d = mujoco.MjData(model)
-    mujoco.mj_resetDataKeyframe(model, d, model.key("stand").id)
-    d.qpos[2], d.qpos[3:7] = ref.root_height, ref.root_quat
-    d.qpos[M.Indices.of(model).joint_qpos] = ref.at(np.array([phase]))[0][0]
-    mujoco.mj_kinematics(model, d)
+    pose(model, d, ref, phase)
     out = {}
     for s in SUPPORTS:
         if s.startswith("foot"):

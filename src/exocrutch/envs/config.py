@@ -119,7 +119,8 @@ class EnvConfig:
     preset: str = field(default="paper", compare=False)
 
     NONNEGATIVE = ("frame_skip", "arm_pd_stiffness", "arm_pd_damping", "pd_leg_stiffness", "pd_leg_damping",
-                   "pd_arm_stiffness", "pd_arm_damping", "pd_action_scale", "pd_frontal_action_scale", "reset_noise_scale", "c_walk",
+                   "pd_arm_stiffness", "pd_arm_damping", "pd_action_scale", "pd_frontal_action_scale",
+                   "reset_noise_scale", "c_walk",
                    "crutch_contact_threshold", "step_length", "foot_lift", "crutch_lift", "pelvis_drop",
                    "imitation_sigma", "end_effector_sigma", "support_load_bw",
                    "support_stance_bw", "swing_clearance", "lateral_sway")

@@ -18,8 +18,8 @@ from mujoco import rollout as mj_rollout
 from exocrutch.envs.config import EnvConfig
 from exocrutch.envs.reference import build_reference, in_stance, support_places, swing_lift
 from exocrutch.envs.rewards import foot_flat, reward_terms
-from exocrutch.model import (FRONTAL_JOINTS, JOINTS, SPRINGS, Indices, ModelConfig, arm_joint_names, build_model, copy_model, joint_names,
-                             leg_joint_names, load_compiled, total_mass)
+from exocrutch.model import (FRONTAL_JOINTS, JOINTS, SPRINGS, Indices, ModelConfig, arm_joint_names, build_model,
+                             copy_model, joint_names, leg_joint_names, load_compiled, total_mass)
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
@@ -29,8 +29,8 @@ def _compiled(urdf: str | None, xml_file: str | None, crutch_tip_lateral: float 
               frontal_plane: bool = False) -> mujoco.MjModel:
     if xml_file is not None:
         return load_compiled(xml_file)
-    cfg = ModelConfig(frontal_plane=frontal_plane) if urdf is None else ModelConfig(urdf=urdf,
-                                                                                   frontal_plane=frontal_plane)
+    cfg = ModelConfig(frontal_plane=frontal_plane)
+    cfg = cfg if urdf is None else cfg.replace(urdf=urdf)
     if crutch_tip_lateral is not None:  # the crutch tips placed wider: the fit follows
         cfg = cfg.replace(crutch=dataclasses.replace(cfg.crutch, tip_lateral=crutch_tip_lateral))
     return build_model(cfg)

@@ -123,11 +123,11 @@ def _swing_path(u: float, stride: float, lift: float) -> tuple[float, float]:
     return world - pelvis - (stride - stride * mid), height
 
 
-def _targets(phase: float, stand: dict, stride: float, cfg, sway: float) -> dict:
-    """Each support's place relative to the pelvis at ``phase``; the pelvis sways by ``sway`` [m], the supports
-    keep their tracks."""
+def _targets(phase: float, stand: dict, stride: float, cfg) -> dict:
+    """Each support's place relative to the pelvis at ``phase``; the pelvis sways by ``cfg.lateral_sway`` [m],
+    the supports keep their tracks."""
     out = {}
-    dy = -lateral_sway(phase, sway)
+    dy = -lateral_sway(phase, cfg.lateral_sway)
     for s in SUPPORTS:
         u = (phase - SWING_START[s]) % 1.0
         lift = cfg.foot_lift if s.startswith("foot") else cfg.crutch_lift
@@ -140,6 +140,15 @@ def _points(model, data):
     """World positions of the supports' reference points: foot bodies, crutch-tip sphere centres."""
     return {s: (data.xpos[model.body(s).id] if s.startswith("foot") else data.geom_xpos[model.geom(s).id]).copy()
             for s in SUPPORTS}
+
+
+def pose(model, data, ref: GaitReference, phase: float) -> None:
+    """Put ``data`` in the reference's pose at ``phase``, kinematics computed: the pelvis at the ``stand``
+    keyframe's place, at the reference's height and orientation (the supports relative to it as planned)."""
+    mujoco.mj_resetDataKeyframe(model, data, model.key("stand").id)
+    data.qpos[2], data.qpos[3:7] = ref.root_height, ref.root_quat
+    data.qpos[[model.joint(n).qposadr[0] for n in joint_names(model)]] = ref.joints_at(np.array([phase]))[0]
+    mujoco.mj_kinematics(model, data)
 
 
 def support_places(model, data) -> np.ndarray:
@@ -224,7 +233,7 @@ def build_reference(model: mujoco.MjModel, cfg, samples: int = 200) -> GaitRefer
     joints = np.zeros((samples, len(joint_qpos)))
     for _ in range(2):  # the second pass starts phase 0 from the end of the cycle: a periodic solution
         for k, p in enumerate(phases):
-            targets = {s: root[:3] + t for s, t in _targets(p, stand, stride, cfg, cfg.lateral_sway).items()}
+            targets = {s: root[:3] + t for s, t in _targets(p, stand, stride, cfg).items()}
             q = joints[k] = _solve(model, data, root, targets, q, joint_qpos, joint_dof)
     dphase = 1.0 / samples
     vel = (np.roll(joints, -1, 0) - np.roll(joints, 1, 0)) / (2 * dphase * period)
