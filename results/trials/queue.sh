@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Train, choose and evaluate a trial version of the `gait` preset, baseline and w = 4e4 x seeds 0-4, two runs at
 # a time (one per core). Resumable: a run with selection.json is skipped, one with checkpoints resumed; a file
-# runs/PAUSE holds the next run back. Usage: bash results/trials/queue.sh v12|v13|v14|v15|v16|v17|v18|v19 [SEEDS]
+# runs/PAUSE holds the next run back. Usage: bash results/trials/queue.sh v12|...|v22 [SEEDS]
 #   v12: v10 + foot_support 6 (the support term raised for the feet only: each foot's share 2 -> 5, the
 #        crutches' 2 as in v10)
 #   v13: v12 + crutch tips 25 cm beside the feet (15 in v10-v12); stopped after seeds 0-1
@@ -18,6 +18,13 @@
 #        least crutch load in the feet's swings 12.9 % of body weight (8.8 at 5 cm)
 #   v19: v18 with 0.26 m reference steps (step_length 0.24 -> 0.26; period 1.92 -> 2.08 s): v18's agent 1 walked
 #        on 0.197 m steps, just under the verdict's 0.20 m
+#   v20: v19 with the foot-slip weight 30 -> 45: v19's two failures are foot slip alone (1.00 and 1.22-1.25 cm/step);
+#        the frontal model's loaded feet slide back and forth sideways (benchmarks/foot_slide.py)
+#   v21: v20 with the frontal residual 0.02 -> 0.04 rad per unit action (pd_frontal_action_scale): v19's failing
+#        agent holds its hip ab/adduction actions at the +-1 limit in 13-25 % of the steps; stopped at iteration
+#        142-147, the episodes still 200-290 steps long (v20's at iteration 135: 290-570)
+#   v22: v20 trained 600 iterations instead of 500 (1.23 M steps): v20's validation slip was still falling at
+#        iteration 500 (w0-s1 1.40 -> 1.19 from iteration 250, w0-s0 1.29 -> 0.89)
 set -uo pipefail
 cd "$(dirname "$0")/../.."
 X=.venv/bin/exocrutch
@@ -37,7 +44,16 @@ case "${1:-}" in
   v19) SET=(--set env_kwargs.w_foot_support=6 --set env_kwargs.crutch_contact_threshold=0.0016
             --set env_kwargs.frontal_plane=true --set env_kwargs.lateral_sway=0.03 --set env_kwargs.foot_shift=0
             --set env_kwargs.step_length=0.26) ;;
-  *) echo "usage: bash results/trials/queue.sh v12|v13|v14|v15|v16|v17|v18|v19 [SEEDS] (got '${1:-}')" >&2; exit 2 ;;
+  v20) SET=(--set env_kwargs.w_foot_support=6 --set env_kwargs.crutch_contact_threshold=0.0016
+            --set env_kwargs.frontal_plane=true --set env_kwargs.lateral_sway=0.03 --set env_kwargs.foot_shift=0
+            --set env_kwargs.step_length=0.26 --set env_kwargs.w_foot_slip=45) ;;
+  v21) SET=(--set env_kwargs.w_foot_support=6 --set env_kwargs.crutch_contact_threshold=0.0016
+            --set env_kwargs.frontal_plane=true --set env_kwargs.lateral_sway=0.03 --set env_kwargs.foot_shift=0
+            --set env_kwargs.step_length=0.26 --set env_kwargs.w_foot_slip=45 --set env_kwargs.pd_frontal_action_scale=0.04) ;;
+  v22) SET=(--set env_kwargs.w_foot_support=6 --set env_kwargs.crutch_contact_threshold=0.0016
+            --set env_kwargs.frontal_plane=true --set env_kwargs.lateral_sway=0.03 --set env_kwargs.foot_shift=0
+            --set env_kwargs.step_length=0.26 --set env_kwargs.w_foot_slip=45 --set total_iterations=600) ;;
+  *) echo "usage: bash results/trials/queue.sh v12|...|v22 [SEEDS] (got '${1:-}')" >&2; exit 2 ;;
 esac
 V=$1
 job() { w=$1; s=$2; d=runs/$V/w$w-s$s
