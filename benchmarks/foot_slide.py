@@ -24,16 +24,10 @@ import numpy as np
 
 from exocrutch.model import FRONTAL_JOINTS
 from exocrutch.ppo.policy import load_policy
-from exocrutch.study.evaluate import make_eval_env, rollout
-from exocrutch.study.gaitanalysis import FEET, SUPPORT_POINTS, GaitCriteria, analyse
+from exocrutch.study.evaluate import EVAL_SEED_BASE, make_eval_env, rollout
+from exocrutch.study.gaitanalysis import FEET, SUPPORT_POINTS, GaitCriteria, analyse, runs
 
 PRESSED_N = GaitCriteria.slip_load  # the verdict's pressed-sphere load
-
-
-def pressed_runs(pressed: np.ndarray):
-    """(start, end) index pairs of the runs of True in ``pressed``."""
-    edges = np.diff(np.concatenate([[0], pressed.astype(int), [0]]))
-    return zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1)
 
 
 def split_slip(tr) -> dict[str, float]:
@@ -48,8 +42,9 @@ def split_slip(tr) -> dict[str, float]:
         net = 0.0
         for k, p in enumerate(pts):
             pos = tr.contact_position[:, p, :2]
-            for a, e in pressed_runs(load[:, k] > PRESSED_N):
-                net += np.linalg.norm(pos[e] - pos[a])
+            starts, lengths, pressed = runs(load[:, k] > PRESSED_N)
+            for a, n in zip(starts[pressed], lengths[pressed]):
+                net += np.linalg.norm(pos[a + n - 1] - pos[a])
         out[foot] = {"x": 100 * float((np.abs(step[..., 0]) * both).sum(0).mean()),
                      "y": 100 * float((np.abs(step[..., 1]) * both).sum(0).mean()),
                      "travel": 100 * float((np.linalg.norm(step, axis=-1) * both).sum(0).mean()),
@@ -104,7 +99,7 @@ def main() -> None:
                 env.unwrapped.sim.model.opt.noslip_iterations = noslip
                 policy = Recording(load_policy(run / "policy.pt") if kind == "policy"
                                    else ZeroResidual(env.action_space.shape[0]))
-                tr, _ = rollout(policy, env, seed=10000, max_steps=args.steps)
+                tr, _ = rollout(policy, env, seed=EVAL_SEED_BASE, max_steps=args.steps)
                 slip = analyse(tr).metrics["foot_slip_cm_per_step"]
                 feet = "; ".join(f"{f}: {s['travel']:.1f} ({s['x']:.1f}, {s['y']:.1f}) / {s['net']:.1f}"
                                  for f, s in split_slip(tr).items())
