@@ -113,10 +113,68 @@ def test_gait_frontal_preset_is_gait_on_the_frontal_model_with_its_ppo_preset():
     from exocrutch.ppo.cli import build_config
 
     cfg, gait = EnvConfig.from_preset("gait_frontal"), EnvConfig.from_preset("gait")
-    assert cfg.frontal_plane and cfg.lateral_sway == 0.03 and cfg.step_length == 0.26 and cfg.foot_shift == 0.0
+    assert cfg.frontal_plane and cfg.lateral_sway == 0.03 and cfg.step_length == 0.28 and cfg.foot_shift == 0.0
     assert cfg.scales["foot_support"] == 6.0 and cfg.crutch_contact_threshold == 0.0016
+    assert cfg.scales["foot_slip"] == 45.0 and cfg.frontal_axes == "level"
+    assert (cfg.pd_ankle_inversion_stiffness, cfg.pd_ankle_inversion_damping) == (300.0, 15.0)
     assert cfg.reference == gait.reference and cfg.pd_leg_stiffness == gait.pd_leg_stiffness
     ppo = build_config("gait_frontal")
     assert ppo.env_kwargs["preset"] == "gait_frontal" and ppo.total_iterations == 500
     env = ExoCrutchEnv(preset="gait_frontal")
-    assert env.action_space.shape == (16,) and env.sim.ref.period == pytest.approx(2 * 0.26 / 0.25)
+    assert env.action_space.shape == (16,) and env.sim.ref.period == pytest.approx(2 * 0.28 / 0.25)
+
+
+def _stance_foot_yaw(cfg) -> float:
+    """The largest change of a foot's yaw [deg] over its stance in ``cfg``'s reference (pelvis not turning)."""
+    ref, model = reference_gait(cfg), compiled_model(cfg)
+    d = mujoco.MjData(model)
+    yaw = []
+    for p in ref.phase:
+        pose(model, d, ref, float(p))
+        yaw.append([np.degrees(np.arctan2(*d.xmat[model.body(f).id].reshape(3, 3)[[1, 0], 0]))
+                    for f in ("foot_r", "foot_l")])
+    yaw, stance = np.array(yaw), in_stance(ref.phase)
+    return max(np.ptp(yaw[stance[:, SUPPORTS.index(f)], k]) for k, f in enumerate(("foot_r", "foot_l")))
+
+
+def test_level_frontal_axes_keep_a_planted_foot_from_turning():
+    """With the subject's axes, the swaying reference turns each planted foot about the vertical (which the floor
+    must resist); with frontal_axes="level" (ankle pitch before inversion, hip ab/adduction axis level) it cannot."""
+    urdf = EnvConfig.from_preset("gait_frontal", frontal_axes="urdf")
+    level = EnvConfig.from_preset("gait_frontal", frontal_axes="level")
+    assert _stance_foot_yaw(urdf) > 0.3
+    assert _stance_foot_yaw(level) < 0.01
+    model = compiled_model(level)
+    for s in "rl":  # the foot (its springs, its mass) turns about the inversion; the pitch sits on the shank side
+        foot = model.body(f"foot_{s}").id
+        assert model.joint(f"ankle_inversion_{s}").bodyid[0] == foot and model.body_mass[foot] > 1.0
+        assert model.body_parentid[foot] == model.joint(f"ankle_{s}").bodyid[0]
+        assert model.body(f"foot_{s}_heel_med").parentid[0] == foot
+        hip_axis = mujoco.MjData(model)
+        pose(model, hip_axis, reference_gait(level), 0.4)
+        assert abs(hip_axis.xaxis[model.joint(f"hip_abduction_{s}").id][2]) < 0.1  # level within 6 deg
+
+
+def test_frontal_axes_bad_values_are_refused():
+    with pytest.raises(EnvConfigError, match="frontal_axes='tilted' is not one of"):
+        EnvConfig.from_preset("gait_frontal", frontal_axes="tilted")
+    with pytest.raises(EnvConfigError, match="frontal_axes='level' needs frontal_plane=True"):
+        EnvConfig.from_preset("gait", frontal_axes="level")
+    with pytest.raises(M.ModelError, match="frontal_axes='level' needs frontal_plane=True"):
+        M.ModelConfig(frontal_axes="level")
+
+
+def test_ankle_inversion_servo_gains_are_their_own_and_default_to_the_legs():
+    def gains(env, name):
+        a = env.sim.model.actuator(name).id
+        return env.sim.model.actuator_gainprm[a, 0], -env.sim.model.actuator_biasprm[a, 2]
+
+    legs = ExoCrutchEnv(preset="gait", frontal_plane=True)
+    soft = ExoCrutchEnv(preset="gait", frontal_plane=True, pd_ankle_inversion_stiffness=300.0,
+                        pd_ankle_inversion_damping=15.0)
+    for s in "rl":
+        assert gains(legs, f"ankle_inversion_{s}") == gains(legs, f"ankle_{s}") == (1000.0, 50.0)
+        assert gains(soft, f"ankle_inversion_{s}") == (300.0, 15.0)
+        assert gains(soft, f"ankle_{s}") == gains(soft, f"hip_abduction_{s}") == (1000.0, 50.0)
+    with pytest.raises(EnvConfigError, match="pd_ankle_inversion_stiffness=-1.0 is not allowed"):
+        EnvConfig.from_preset("gait", frontal_plane=True, pd_ankle_inversion_stiffness=-1.0)

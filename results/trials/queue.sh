@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Train, choose and evaluate a trial version of the `gait` preset, baseline and w = 4e4 x seeds 0-4, two runs at
 # a time (one per core). Resumable: a run with selection.json is skipped, one with checkpoints resumed; a file
-# runs/PAUSE holds the next run back. Usage: bash results/trials/queue.sh v12|...|v22 [SEEDS]
+# runs/PAUSE holds the next run back. Usage: bash results/trials/queue.sh v12|...|v26 [SEEDS]
 #   v12: v10 + foot_support 6 (the support term raised for the feet only: each foot's share 2 -> 5, the
 #        crutches' 2 as in v10)
 #   v13: v12 + crutch tips 25 cm beside the feet (15 in v10-v12); stopped after seeds 0-1
@@ -25,6 +25,19 @@
 #        142-147, the episodes still 200-290 steps long (v20's at iteration 135: 290-570)
 #   v22: v20 trained 600 iterations instead of 500 (1.23 M steps): v20's validation slip was still falling at
 #        iteration 500 (w0-s1 1.40 -> 1.19 from iteration 250, w0-s0 1.29 -> 0.89)
+#   v23: v20 on frontal joint axes that cannot turn a foot about the vertical (results/trials/v23/axes.py: the
+#        ankle's pitch before its inversion, the hip ab/adduction axis horizontal in the reference pose): the
+#        frontal policies' loaded feet are twisted 3x as hard as the sagittal ones' (|Mz| median 29-45 vs 4-13 N m)
+#   v24: v23 with the model option instead of the wrapper (ModelConfig.frontal_axes="level"): the same joints and
+#        axes, but the body named foot_r is the foot (v23's wrapper left that name on the massless link between
+#        the ankle's two joints), so the reference also solves the inversion and the policy observes the foot
+#   v25: v24 with compliant ankle inversion servos (300 N m/rad, 15 N m s/rad instead of the legs' 1000 and 50):
+#        evaluated with them, unchanged trained policies slide 0.1-0.3 cm/step less (v24 agent 1 seed 0:
+#        0.95 -> 0.81; v19's failing agent 1 of seed 2: 1.23 -> 0.96, and it then passes the verdict)
+#   v26: v25 with 0.28 m reference steps (step_length 0.26 -> 0.28; period 2.08 -> 2.24 s): v25's feet no longer
+#        slip past the limit (0.60-0.81 cm/step); its one failure is a baseline step of 0.199 m, under the 0.20 floor
+#   v25-no-level-axes, v25-no-slip-45: the ablation of v25's additions over v19 (w = 4e4 only), one left out each
+#        (v24 is v25 without the compliant ankles)
 set -uo pipefail
 cd "$(dirname "$0")/../.."
 X=.venv/bin/exocrutch
@@ -53,7 +66,32 @@ case "${1:-}" in
   v22) SET=(--set env_kwargs.w_foot_support=6 --set env_kwargs.crutch_contact_threshold=0.0016
             --set env_kwargs.frontal_plane=true --set env_kwargs.lateral_sway=0.03 --set env_kwargs.foot_shift=0
             --set env_kwargs.step_length=0.26 --set env_kwargs.w_foot_slip=45 --set total_iterations=600) ;;
-  *) echo "usage: bash results/trials/queue.sh v12|...|v22 [SEEDS] (got '${1:-}')" >&2; exit 2 ;;
+  v23) SET=(--set env_kwargs.w_foot_support=6 --set env_kwargs.crutch_contact_threshold=0.0016
+            --set env_kwargs.frontal_plane=true --set env_kwargs.lateral_sway=0.03 --set env_kwargs.foot_shift=0
+            --set env_kwargs.step_length=0.26 --set env_kwargs.w_foot_slip=45)
+       X=".venv/bin/python results/trials/v23/axes.py" ;;
+  v24) SET=(--set env_kwargs.w_foot_support=6 --set env_kwargs.crutch_contact_threshold=0.0016
+            --set env_kwargs.frontal_plane=true --set env_kwargs.lateral_sway=0.03 --set env_kwargs.foot_shift=0
+            --set env_kwargs.step_length=0.26 --set env_kwargs.w_foot_slip=45 --set env_kwargs.frontal_axes=level) ;;
+  v25) SET=(--set env_kwargs.w_foot_support=6 --set env_kwargs.crutch_contact_threshold=0.0016
+            --set env_kwargs.frontal_plane=true --set env_kwargs.lateral_sway=0.03 --set env_kwargs.foot_shift=0
+            --set env_kwargs.step_length=0.26 --set env_kwargs.w_foot_slip=45 --set env_kwargs.frontal_axes=level
+            --set env_kwargs.pd_ankle_inversion_stiffness=300 --set env_kwargs.pd_ankle_inversion_damping=15) ;;
+  v26) SET=(--set env_kwargs.w_foot_support=6 --set env_kwargs.crutch_contact_threshold=0.0016
+            --set env_kwargs.frontal_plane=true --set env_kwargs.lateral_sway=0.03 --set env_kwargs.foot_shift=0
+            --set env_kwargs.step_length=0.28 --set env_kwargs.w_foot_slip=45 --set env_kwargs.frontal_axes=level
+            --set env_kwargs.pd_ankle_inversion_stiffness=300 --set env_kwargs.pd_ankle_inversion_damping=15) ;;
+  v25-no-level-axes) SET=(--set env_kwargs.w_foot_support=6 --set env_kwargs.crutch_contact_threshold=0.0016
+            --set env_kwargs.frontal_plane=true --set env_kwargs.lateral_sway=0.03 --set env_kwargs.foot_shift=0
+            --set env_kwargs.step_length=0.26 --set env_kwargs.w_foot_slip=45
+            --set env_kwargs.pd_ankle_inversion_stiffness=300 --set env_kwargs.pd_ankle_inversion_damping=15)
+       WEIGHTS=40000 ;;
+  v25-no-slip-45) SET=(--set env_kwargs.w_foot_support=6 --set env_kwargs.crutch_contact_threshold=0.0016
+            --set env_kwargs.frontal_plane=true --set env_kwargs.lateral_sway=0.03 --set env_kwargs.foot_shift=0
+            --set env_kwargs.step_length=0.26 --set env_kwargs.frontal_axes=level
+            --set env_kwargs.pd_ankle_inversion_stiffness=300 --set env_kwargs.pd_ankle_inversion_damping=15)
+       WEIGHTS=40000 ;;
+  *) echo "usage: bash results/trials/queue.sh v12|...|v26 [SEEDS] (got '${1:-}')" >&2; exit 2 ;;
 esac
 V=$1
 job() { w=$1; s=$2; d=runs/$V/w$w-s$s
@@ -69,4 +107,4 @@ job() { w=$1; s=$2; d=runs/$V/w$w-s$s
 SEEDS=${2:-0 1 2 3 4}
 lane() { w=$1; for s in $SEEDS; do job $w $s; done; }
 mkdir -p runs/$V
-lane 0 & lane 40000 & wait; echo done $(date)
+for w in ${WEIGHTS:-0 40000}; do lane $w & done; wait; echo done $(date)

@@ -65,6 +65,8 @@ def model(
     stand_seconds: float = typer.Option(5.0, help="simulate quiet standing this long and report the loads"),
     frontal_plane: bool = typer.Option(False, help="also the frontal-plane joints: hip ab/adduction, ankle "
                                                    "inversion, shoulder abduction (ModelConfig.frontal_plane)"),
+    frontal_axes: str = typer.Option("urdf", help="the frontal joints' axes: urdf (the subject's) or level (none "
+                                                 "turns a planted foot; ModelConfig.frontal_axes)"),
 ):
     """Build the human–exoskeleton–crutch model; print its summary and quiet-standing loads."""
     import numpy as np
@@ -82,9 +84,9 @@ def model(
             requested_backend()
         except RenderError as e:
             _fail(str(e))
-    cfg = ModelConfig(frontal_plane=frontal_plane)
-    cfg = cfg if urdf is None else cfg.replace(urdf=str(urdf))
     try:
+        cfg = ModelConfig(frontal_plane=frontal_plane, frontal_axes=frontal_axes)
+        cfg = cfg if urdf is None else cfg.replace(urdf=str(urdf))
         spec = build_spec(cfg)
         mdl = spec.compile()
     except ModelError as e:

@@ -77,6 +77,11 @@ FRONTAL_JOINTS: dict[str, str] = {
     "shoulder_abduction_r": "jRightShoulder_rotx",
     "shoulder_abduction_l": "jLeftShoulder_rotx",
 }
+#: ``ModelConfig.frontal_axes``: the subject's axes, or axes that cannot turn a planted foot about the vertical
+FRONTAL_AXES = ("urdf", "level")
+#: rad about the pelvis' y: the standing pose's trunk lean, which tilts the pelvis' x 20 deg down; the hip
+#: ab/adduction axis turned up by it is level in the reference gait's pose (frontal_axes="level")
+HIP_ABDUCTION_AXIS_TILT = 0.35
 FRONTAL_LEG_JOINTS = ("hip_abduction_r", "ankle_inversion_r", "hip_abduction_l", "ankle_inversion_l")
 FRONTAL_ARM_JOINTS = ("shoulder_abduction_r", "shoulder_abduction_l")
 #: Fixed at ±90° (as a rotated body frame) so the arms hang down instead of the URDF's T-pose.
@@ -202,6 +207,13 @@ class ModelConfig:
     #: (exoskeleton motors, as Atalante's) and shoulder ab/adduction (the arm's motor), ``FRONTAL_JOINTS``: the
     #: body can shift its weight over the stance foot and place the crutches wider (docs/paper.md, frontal plane)
     frontal_plane: bool = False
+    #: the frontal joints' axes (with ``frontal_plane``). "urdf": the subject's, inversion before the ankle's pitch
+    #: and the hip ab/adduction axis in the pelvis' x, so that turning either turns a planted foot about the
+    #: vertical (the inversion axis follows the shank's pitch, the hip's the trunk lean). "level": the ankle's
+    #: pitch first and the inversion in the foot (the anatomical order, talocrural then subtalar), the hip
+    #: ab/adduction axis turned up by ``HIP_ABDUCTION_AXIS_TILT``: the frontal joints no longer twist a planted
+    #: foot (docs/paper.md, frontal plane)
+    frontal_axes: str = "urdf"
     exo: ExoConfig = field(default_factory=ExoConfig)
     crutch: CrutchConfig = field(default_factory=CrutchConfig)
     springs: SpringConfig = field(default_factory=SpringConfig)
@@ -211,6 +223,10 @@ class ModelConfig:
         allowed = ("euler", "implicit", "implicitfast", "rk4")
         if self.integrator not in allowed:
             raise ModelError(f"integrator={self.integrator!r} is not one of {allowed}")
+        if self.frontal_axes not in FRONTAL_AXES:
+            raise ModelError(f"frontal_axes={self.frontal_axes!r} is not one of {FRONTAL_AXES}")
+        if self.frontal_axes != "urdf" and not self.frontal_plane:
+            raise ModelError(f"frontal_axes={self.frontal_axes!r} needs frontal_plane=True")
         if self.cone not in ("elliptic", "pyramidal"):
             raise ModelError(f"cone={self.cone!r} is not one of ('elliptic', 'pyramidal')")
         if not self.impratio >= 1:
@@ -465,6 +481,23 @@ def _rename_joints(spec: mujoco.MjSpec) -> None:
         joint.parent.name = f"{JOINT_CHILD_SEGMENT[kind]}_{side}"
 
 
+def _level_frontal_axes(spec: mujoco.MjSpec) -> None:
+    """``frontal_axes="level"``: each hip ab/adduction axis turned up by ``HIP_ABDUCTION_AXIS_TILT``, and each
+    ankle's two joints trading axes, ranges and names, so that the joint next to the shank pitches and the one in
+    the foot inverts."""
+    c, s_ = np.cos(HIP_ABDUCTION_AXIS_TILT), np.sin(HIP_ABDUCTION_AXIS_TILT)
+    for side in SIDES:
+        hip = spec.joint(f"hip_abduction_{side}")
+        hip.axis = [c * hip.axis[0], 0.0, s_ * hip.axis[0]]
+        shank_side, foot_side = spec.joint(f"ankle_inversion_{side}"), spec.joint(f"ankle_{side}")
+        axes = [shank_side.axis.copy(), foot_side.axis.copy()]
+        ranges = [shank_side.range.copy(), foot_side.range.copy()]
+        shank_side.name, foot_side.name = "swap", f"ankle_inversion_{side}"
+        shank_side.name = f"ankle_{side}"
+        shank_side.axis, foot_side.axis = axes[1], axes[0]
+        shank_side.range, foot_side.range = ranges[1], ranges[0]
+
+
 def _add_actuators(spec: mujoco.MjSpec, cfg: ModelConfig) -> None:
     limits = {"hip": cfg.exo.hip_torque, "knee": cfg.exo.knee_torque, "ankle": cfg.exo.ankle_torque,
               "shoulder": cfg.arm_shoulder_torque, "elbow": cfg.arm_elbow_torque,
@@ -626,6 +659,8 @@ def build_spec(cfg: ModelConfig | None = None) -> mujoco.MjSpec:
     cfg = cfg or ModelConfig()
     spec = _load_human(cfg)
     _rename_joints(spec)
+    if cfg.frontal_axes == "level":
+        _level_frontal_axes(spec)
     _add_world(spec, cfg)
     _add_exoskeleton(spec, cfg.exo)
     feet = {s: _foot_geometry(spec, side) for s, side in SIDES.items()}

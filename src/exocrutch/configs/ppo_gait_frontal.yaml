@@ -1,5 +1,5 @@
 # PPO preset for a crutch gait on the model with frontal-plane joints: ppo_gait.yaml on the environment's
-# "gait_frontal" preset (docs/paper.md, "How the preset got here", v19).
+# "gait_frontal" preset (docs/paper.md, "How the preset got here", v26).
 env_id: ExoCrutch-v0
 env_kwargs: {preset: gait_frontal, num_threads: 1}
 num_envs: 16                # 16 copies x 128 steps = 2048 steps per iteration, as the paper preset

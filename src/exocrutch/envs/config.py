@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-from exocrutch.model import PoseConfig
+from exocrutch.model import FRONTAL_AXES, PoseConfig
 
 
 class EnvConfigError(ValueError):
@@ -45,6 +45,9 @@ class EnvConfig:
     #: the model's frontal-plane joints (``ModelConfig.frontal_plane``: hip ab/adduction, ankle inversion, shoulder
     #: abduction, each a motor the policy drives); False: the paper's ten sagittal joints
     frontal_plane: bool = False
+    #: the frontal joints' axes (``ModelConfig.frontal_axes``): "urdf" (the subject's) or "level" (axes that
+    #: cannot turn a planted foot about the vertical; needs ``frontal_plane``)
+    frontal_axes: str = "urdf"
     frame_skip: int = 5  # physics steps of 2 ms per action: 100 Hz control
     arm_control: str = "policy"  # "policy": the action includes the 4 arm torques; "pd": arms held by a PD
     #: "torque": the action is the motor torques (the paper). "pd": the action is joint-angle targets about the
@@ -62,6 +65,12 @@ class EnvConfig:
     #: rad per unit action for the frontal-plane joints (``frontal_plane``), legs and arms: small, since a
     #: sideways sway of the targets at 100 Hz rolls the body off its feet
     pd_frontal_action_scale: float = 0.02
+    #: N·m/rad and N·m·s/rad of the ankle inversion servos (``frontal_plane``); None: the legs' gains. A compliant
+    #: inversion lets a loaded sole stay flat on the floor when the shank tilts sideways, as the spring-loaded
+    #: ankles of clinical exoskeletons do; the legs' 1000 N·m/rad roll it onto an edge, and the feet slide
+    #: (docs/paper.md, "ankle inversion servo")
+    pd_ankle_inversion_stiffness: float | None = None
+    pd_ankle_inversion_damping: float | None = None
     arm_pd_stiffness: float = 300.0  # N·m/rad, only with arm_control="pd"
     arm_pd_damping: float = 15.0  # N·m·s/rad
     reset_noise_scale: float = 0.01  # uniform noise on joint angles [rad] and velocities [rad/s] at reset
@@ -128,6 +137,9 @@ class EnvConfig:
     def __post_init__(self):
         for name in self.NONNEGATIVE:
             _check_nonnegative(name, getattr(self, name))
+        for name in ("pd_ankle_inversion_stiffness", "pd_ankle_inversion_damping"):  # None: the legs' gains
+            if getattr(self, name) is not None:
+                _check_nonnegative(name, getattr(self, name))
         unknown = sorted(set(self.scales) - set(TERMS))
         if unknown:
             raise EnvConfigError(f"unknown reward term(s) {', '.join(unknown)} in scales; allowed: {', '.join(TERMS)}")
@@ -161,6 +173,10 @@ class EnvConfig:
         if self.lateral_sway > 0 and not self.frontal_plane:
             raise EnvConfigError(f"lateral_sway={self.lateral_sway} needs frontal_plane=True (the sagittal model "
                                  "cannot move sideways)")
+        if self.frontal_axes not in FRONTAL_AXES:
+            raise EnvConfigError(f"frontal_axes={self.frontal_axes!r} is not one of {FRONTAL_AXES}")
+        if self.frontal_axes != "urdf" and not self.frontal_plane:
+            raise EnvConfigError(f"frontal_axes={self.frontal_axes!r} needs frontal_plane=True")
         if not isinstance(self.frontal_plane, bool):
             raise EnvConfigError(f"frontal_plane={self.frontal_plane!r} is not allowed: it must be true or false")
         if self.crutch_force_exponent not in (1, 2):
@@ -215,11 +231,14 @@ PRESETS: dict[str, dict] = {
              "scales": {"walk": 5.0, "imitation": 5.0, "end_effector": 5.0, "support": 8.0, "foot_slip": 30.0,
                         "swing_clearance": 300.0}},  # v10 (docs/paper.md, "How the preset got here")
 }
-# Frontal-plane freedom, a trial not (yet) adopted (v19, docs/paper.md "How the preset got here"; seeds 0-2: agent 1
-# at 19-20 % of body weight on the crutches, but 4 of 6 policies walk, the others' feet slip): ``gait`` on the model
-# with hip ab/adduction, ankle inversion and shoulder abduction, the reference swaying the pelvis 3 cm over the
-# stance foot with the feet under the pelvis and 0.26 m steps; the foot term raised (v12) and eq. 17's threshold at
-# 5 % of body weight (v14).
+# Frontal-plane freedom, a trial not (yet) adopted (v26, docs/paper.md "How the preset got here"; seeds 0-2: 5 of 6
+# policies walk, agent 1 at 19-23 % of body weight on the crutches): ``gait`` on the model with hip
+# ab/adduction, ankle inversion and shoulder abduction, the reference swaying the pelvis 3 cm over the stance foot
+# with the feet under the pelvis and 0.28 m steps; the foot term raised (v12), eq. 17's threshold at 5 % of body
+# weight (v14), the foot-slip weight 45 (v20), frontal axes that cannot turn a planted foot (v24) and compliant
+# ankle inversion servos, 300 N·m/rad and 15 N·m·s/rad, which keep the loaded soles from sliding (v25).
 PRESETS["gait_frontal"] = {
-    **PRESETS["gait"], "frontal_plane": True, "lateral_sway": 0.03, "foot_shift": 0.0, "step_length": 0.26,
-    "crutch_contact_threshold": 0.0016, "scales": {**PRESETS["gait"]["scales"], "foot_support": 6.0}}
+    **PRESETS["gait"], "frontal_plane": True, "frontal_axes": "level", "lateral_sway": 0.03, "foot_shift": 0.0,
+    "step_length": 0.28, "crutch_contact_threshold": 0.0016, "pd_ankle_inversion_stiffness": 300.0,
+    "pd_ankle_inversion_damping": 15.0,
+    "scales": {**PRESETS["gait"]["scales"], "foot_support": 6.0, "foot_slip": 45.0}}

@@ -26,10 +26,10 @@ STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
 @functools.lru_cache(maxsize=8)
 def _compiled(urdf: str | None, xml_file: str | None, crutch_tip_lateral: float | None = None,
-              frontal_plane: bool = False) -> mujoco.MjModel:
+              frontal_plane: bool = False, frontal_axes: str = "urdf") -> mujoco.MjModel:
     if xml_file is not None:
         return load_compiled(xml_file)
-    cfg = ModelConfig(frontal_plane=frontal_plane)
+    cfg = ModelConfig(frontal_plane=frontal_plane, frontal_axes=frontal_axes)
     cfg = cfg if urdf is None else cfg.replace(urdf=urdf)
     if crutch_tip_lateral is not None:  # the crutch tips placed wider: the fit follows
         cfg = cfg.replace(crutch=dataclasses.replace(cfg.crutch, tip_lateral=crutch_tip_lateral))
@@ -38,7 +38,7 @@ def _compiled(urdf: str | None, xml_file: str | None, crutch_tip_lateral: float 
 
 def compiled_model(cfg: EnvConfig) -> mujoco.MjModel:
     """The (cached, shared: copy before editing) compiled model of ``cfg``."""
-    return _compiled(cfg.urdf, cfg.xml_file, cfg.crutch_tip_lateral, cfg.frontal_plane)
+    return _compiled(cfg.urdf, cfg.xml_file, cfg.crutch_tip_lateral, cfg.frontal_plane, cfg.frontal_axes)
 
 
 #: the EnvConfig fields the reference gait depends on (besides the model)
@@ -48,9 +48,10 @@ REFERENCE_FIELDS = ("reference", "step_length", "desired_velocity", "foot_lift",
 
 @functools.lru_cache(maxsize=8)
 def _reference(urdf: str | None, xml_file: str | None, crutch_tip_lateral: float | None, frontal_plane: bool,
-               plan: tuple):
+               frontal_axes: str, plan: tuple):
     cfg = EnvConfig(urdf=urdf, xml_file=xml_file, crutch_tip_lateral=crutch_tip_lateral,
-                    frontal_plane=frontal_plane, action_mode="pd", **dict(zip(REFERENCE_FIELDS, plan)))
+                    frontal_plane=frontal_plane, frontal_axes=frontal_axes, action_mode="pd",
+                    **dict(zip(REFERENCE_FIELDS, plan)))
     return build_reference(compiled_model(cfg), cfg)
 
 
@@ -58,7 +59,7 @@ def reference_gait(cfg: EnvConfig):
     """The reference gait of ``cfg`` (solved once per model and plan, then cached), or None."""
     if cfg.reference is None:
         return None
-    return _reference(cfg.urdf, cfg.xml_file, cfg.crutch_tip_lateral, cfg.frontal_plane,
+    return _reference(cfg.urdf, cfg.xml_file, cfg.crutch_tip_lateral, cfg.frontal_plane, cfg.frontal_axes,
                       tuple(getattr(cfg, f) for f in REFERENCE_FIELDS))
 
 
@@ -80,6 +81,9 @@ def load_model(cfg: EnvConfig) -> mujoco.MjModel:
             leg = name in legs
             kp = cfg.pd_leg_stiffness if leg else cfg.pd_arm_stiffness
             kd = cfg.pd_leg_damping if leg else cfg.pd_arm_damping
+            if name.startswith("ankle_inversion"):  # None: the legs' gains
+                kp = kp if cfg.pd_ankle_inversion_stiffness is None else cfg.pd_ankle_inversion_stiffness
+                kd = kd if cfg.pd_ankle_inversion_damping is None else cfg.pd_ankle_inversion_damping
             limit = model.actuator_ctrlrange[a, 1]
             model.actuator_gainprm[a, 0] = kp
             model.actuator_biastype[a] = mujoco.mjtBias.mjBIAS_AFFINE
