@@ -256,7 +256,10 @@ def test_update_impls_agree_in_training(tmp_path):
 # ----------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("async_update", [False, True])
 def test_learns_inverted_pendulum(tmp_path, async_update):
-    cfg = PPOConfig(env_id="InvertedPendulum-v5", num_envs=2, num_steps=512, total_iterations=20,
+    # the async update acts one iteration behind: a few more iterations (on gymnasium 1.4 / mujoco 4.1 it reached a
+    # return of 184 by iteration 20, the synchronous update above 200)
+    iterations = 30 if async_update else 20
+    cfg = PPOConfig(env_id="InvertedPendulum-v5", num_envs=2, num_steps=512, total_iterations=iterations,
                     checkpoint_every=0, progress_bar=False, tensorboard=True, seed=1, async_update=async_update)
     policy = load_policy(train(cfg, tmp_path / "run"))
     space = gym.make("InvertedPendulum-v5").action_space
@@ -266,7 +269,7 @@ def test_learns_inverted_pendulum(tmp_path, async_update):
     assert random_return < 20
     assert trained_return > 200, (random_return, trained_return)
     r = rows(tmp_path / "run")
-    assert len(r) == 20 and "reward_survive" in r[0]  # info["reward_*"] terms logged per episode
+    assert len(r) == iterations and "reward_survive" in r[0]  # info["reward_*"] terms logged per episode
     # InvertedPendulum-v5 pays 1 per step except the terminating one
     last = r[-1]
     if last["episodes"] != "0":
