@@ -24,7 +24,8 @@ elbow_l               extension (mirrored)        -2.5307 .. 0
 ====================  =========================  ===========================
 
 With ``ModelConfig(frontal_plane=True)`` six more, each about the URDF's +x (forward) axis, after these ten in
-every joint array (``joint_names(model)``):
+every joint array (``joint_names(model)``; with ``frontal_axes="level"`` the hip's axis is turned up by the trunk
+lean and each ankle pitches before it inverts):
 
 ====================  =========================  ===========================
 hip_abduction_r       adduction                   -0.7854 .. 0.5236
@@ -485,10 +486,10 @@ def _level_frontal_axes(spec: mujoco.MjSpec) -> None:
     """``frontal_axes="level"``: each hip ab/adduction axis turned up by ``HIP_ABDUCTION_AXIS_TILT``, and each
     ankle's two joints trading axes, ranges and names, so that the joint next to the shank pitches and the one in
     the foot inverts."""
-    c, s_ = np.cos(HIP_ABDUCTION_AXIS_TILT), np.sin(HIP_ABDUCTION_AXIS_TILT)
+    cos_tilt, sin_tilt = np.cos(HIP_ABDUCTION_AXIS_TILT), np.sin(HIP_ABDUCTION_AXIS_TILT)
     for side in SIDES:
-        hip = spec.joint(f"hip_abduction_{side}")
-        hip.axis = [c * hip.axis[0], 0.0, s_ * hip.axis[0]]
+        hip = spec.joint(f"hip_abduction_{side}")  # about ±x: turned about y, keeping its sense
+        hip.axis = [cos_tilt * hip.axis[0], 0.0, sin_tilt * hip.axis[0]]
         shank_side, foot_side = spec.joint(f"ankle_inversion_{side}"), spec.joint(f"ankle_{side}")
         axes = [shank_side.axis.copy(), foot_side.axis.copy()]
         ranges = [shank_side.range.copy(), foot_side.range.copy()]
