@@ -112,6 +112,7 @@ def test_every_command_refuses_bad_input_in_one_line(sweep, tmp_path, capsys, mo
         (["select", half], "not a run folder with checkpoints"),
         (["select", run, "--episodes", "0"], "--episodes 0 must be >= 1"),
         (["select", run, "--seeds", "a,b"], "not a comma-separated list"),
+        (["select", run, "--rule", "best"], "--rule 'best' must be one of: latest, steadiest"),
         (["select", run, "--gait", "min_step=0.1"], "unknown gait criterion 'min_step=0.1'"),
         # table
         (["table", nope], "sweep folder not found"),

@@ -390,6 +390,50 @@ def test_select_picks_the_checkpoint_that_passes_and_times_it(gait_run, monkeypa
     assert res["policy_iteration"] == 2
 
 
+def test_select_checks_as_many_episodes_as_the_run_asks(gait_run, tmp_path):
+    """The run's validation_episodes (10 in the gait_frontal preset) sets the default; runs without it get 5."""
+    import shutil
+
+    import yaml
+
+    from exocrutch.ppo import PPOConfig, preset_path
+    from exocrutch.study import selection as SEL
+
+    assert PPOConfig.from_yaml(preset_path("gait_frontal")).validation_episodes == 10
+    assert PPOConfig.from_yaml(preset_path("gait")).validation_episodes == 5
+    run = tmp_path / "run"
+    shutil.copytree(gait_run, run, ignore=shutil.ignore_patterns("tb"))
+    cfg = yaml.safe_load((run / "config.yaml").read_text())
+    assert cfg["validation_episodes"] == 5 and cfg["selection_rule"] == "latest"  # the trainer records them
+    (run / "config.yaml").write_text(yaml.safe_dump({**cfg, "validation_episodes": 2}))
+    sel = SEL.select_policy(run, max_steps=20, progress=False)
+    assert sel["validation_seeds"] == [20000, 20001] and sel["rule_name"] == "latest"
+    (run / "config.yaml").write_text(yaml.safe_dump({**cfg, "selection_rule": "steadiest"}))
+    assert SEL.select_policy(run, episodes=1, max_steps=20, progress=False)["rule_name"] == "steadiest"
+    del cfg["validation_episodes"], cfg["selection_rule"]  # a run made before the settings existed
+    (run / "config.yaml").write_text(yaml.safe_dump(cfg))
+    assert SEL.select_policy(run, max_steps=20, progress=False)["validation_seeds"] == list(range(20000, 20005))
+    with pytest.raises(Exception, match="validation_episodes=0"):
+        PPOConfig.from_yaml(preset_path("gait"), validation_episodes=0)
+    with pytest.raises(Exception, match="selection_rule='best'"):
+        PPOConfig.from_yaml(preset_path("gait"), selection_rule="best")
+    assert PPOConfig.from_yaml(preset_path("gait_frontal")).selection_rule == "steadiest"
+
+
+def test_select_steadiest_prefers_a_pass_among_passing_neighbours():
+    """gait_frontal v26, baseline seed 2 (10 validation episodes per checkpoint): "latest" takes iteration 400, an
+    isolated 10/10 between two 9/10; "steadiest" takes 250, in the middle of three 10/10 checkpoints."""
+    from exocrutch.study.selection import choose
+
+    passed = [0, 0, 5, 10, 10, 10, 9, 10, 9, 9]
+    checks = [{"passed": p, "iteration": 50 * (i + 1)} for i, p in enumerate(passed)]
+    assert choose(checks, "latest")["iteration"] == 400
+    assert choose(checks, "steadiest")["iteration"] == 250
+    # the most passes still come first: a steadier 9/10 never beats a 10/10
+    assert choose([{"passed": 9, "iteration": 1}, {"passed": 9, "iteration": 2}, {"passed": 10, "iteration": 3}],
+                  "steadiest")["iteration"] == 3
+
+
 def test_select_without_a_walking_checkpoint_keeps_the_last(gait_run):
     from exocrutch.study import selection as SEL
 

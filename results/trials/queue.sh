@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Train, choose and evaluate a trial version of the `gait` preset, baseline and w = 4e4 x seeds 0-4, two runs at
 # a time (one per core). Resumable: a run with selection.json is skipped, one with checkpoints resumed; a file
-# runs/PAUSE holds the next run back. Usage: bash results/trials/queue.sh v12|...|v26 [SEEDS]
+# runs/PAUSE holds the next run back. Usage: bash results/trials/queue.sh v12|...|v26|gait_frontal|gf-... [SEEDS]
 #   v12: v10 + foot_support 6 (the support term raised for the feet only: each foot's share 2 -> 5, the
 #        crutches' 2 as in v10)
 #   v13: v12 + crutch tips 25 cm beside the feet (15 in v10-v12); stopped after seeds 0-1
@@ -36,6 +36,12 @@
 #        0.95 -> 0.81; v19's failing agent 1 of seed 2: 1.23 -> 0.96, and it then passes the verdict)
 #   v26: v25 with 0.28 m reference steps (step_length 0.26 -> 0.28; period 2.08 -> 2.24 s): v25's feet no longer
 #        slip past the limit (0.60-0.81 cm/step); its one failure is a baseline step of 0.199 m, under the 0.20 floor
+#   gait_frontal: the adopted preset itself (= v26), each policy chosen on 10 validation episodes instead of 5, ties
+#        broken by the neighbouring checkpoints (selection_rule steadiest; docs/paper.md, "Choosing the policy")
+#   gf-sagittal, gf-no-sway, gf-no-foot-support, gf-threshold-3mm: the ablation of gait_frontal
+#        (w = 4e4 only), one of its additions over gait left out each: the frontal-plane joints (and with them the
+#        sway), the 3 cm sway, the feet's support term
+#        (foot_support 6), eq. 17's 1.6 mm threshold (gait's 3 mm); v25 is gait_frontal with 0.26 m steps
 #   v25-no-level-axes, v25-no-slip-45: the ablation of v25's additions over v19 (w = 4e4 only), one left out each
 #        (v24 is v25 without the compliant ankles)
 set -uo pipefail
@@ -91,7 +97,14 @@ case "${1:-}" in
             --set env_kwargs.step_length=0.26 --set env_kwargs.frontal_axes=level
             --set env_kwargs.pd_ankle_inversion_stiffness=300 --set env_kwargs.pd_ankle_inversion_damping=15)
        WEIGHTS=40000 ;;
-  *) echo "usage: bash results/trials/queue.sh v12|...|v26 [SEEDS] (got '${1:-}')" >&2; exit 2 ;;
+  gait_frontal) SET=(); PRESET=gait_frontal; SELECT=(--episodes 10 --rule steadiest) ;;
+  gf-sagittal) SET=(--set env_kwargs.frontal_plane=false --set env_kwargs.lateral_sway=0
+            --set env_kwargs.frontal_axes=urdf); PRESET=gait_frontal
+       WEIGHTS=40000 ;;
+  gf-no-sway) SET=(--set env_kwargs.lateral_sway=0); PRESET=gait_frontal; WEIGHTS=40000 ;;
+  gf-no-foot-support) SET=(--set env_kwargs.w_foot_support=0); PRESET=gait_frontal; WEIGHTS=40000 ;;
+  gf-threshold-3mm) SET=(--set env_kwargs.crutch_contact_threshold=0.003); PRESET=gait_frontal; WEIGHTS=40000 ;;
+  *) echo "usage: bash results/trials/queue.sh v12|...|v26|gait_frontal|gf-... [SEEDS] (got '${1:-}')" >&2; exit 2 ;;
 esac
 V=$1
 job() { w=$1; s=$2; d=runs/$V/w$w-s$s
@@ -99,10 +112,10 @@ job() { w=$1; s=$2; d=runs/$V/w$w-s$s
   while [ -f runs/PAUSE ]; do sleep 10; done
   if [ ! -f $d/policy.pt ]; then
     if ls $d/checkpoints/ckpt_*.pt > /dev/null 2>&1; then $X train --resume $d >> $d.log 2>&1
-    else rm -rf $d; $X train --preset gait --w-crutch $w --seed $s --run-dir $d --set progress_bar=false \
-           "${SET[@]}" > $d.log 2>&1; fi
+    else rm -rf $d; $X train --preset ${PRESET:-gait} --w-crutch $w --seed $s --run-dir $d --set progress_bar=false \
+           ${SET[@]+"${SET[@]}"} > $d.log 2>&1; fi
   fi
-  $X select $d > runs/$V/sel-w$w-s$s.log 2>&1 && $X evaluate $d > runs/$V/eval-w$w-s$s.log 2>&1
+  $X select $d ${SELECT[@]+"${SELECT[@]}"} > runs/$V/sel-w$w-s$s.log 2>&1 && $X evaluate $d > runs/$V/eval-w$w-s$s.log 2>&1
   echo "$(date +%T) finished $d rc=$?"; }
 SEEDS=${2:-0 1 2 3 4}
 lane() { w=$1; for s in $SEEDS; do job $w $s; done; }

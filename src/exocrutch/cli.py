@@ -288,18 +288,26 @@ def evaluate(
 def select(
     runs: list[Path] = typer.Argument(..., help="run folder(s) with checkpoints/ and config.yaml"),
     episodes: Optional[int] = typer.Option(None, help="validation episodes per checkpoint (reset seeds 20000, "
-                                           "20001, ...) [default: study.selection.VALIDATION_EPISODES, 5]"),
+                                           "20001, ...) [default: the run's validation_episodes, 5 unless its preset says]"),
     seeds: Optional[str] = typer.Option(None, help="explicit validation reset seeds instead, comma-separated"),
     steps: int = typer.Option(EPISODE_STEPS, help="steps per episode"),
     gait: list[str] = typer.Option([], "--gait", help="gait criterion NAME=VALUE; repeatable"),
+    rule: Optional[str] = typer.Option(None, help="tie-break among the checkpoints passing the most episodes: "
+                                       "latest or steadiest [default: the run's selection_rule, latest unless "
+                                       "its preset says]"),
 ):
     """Gait verdict of every kept checkpoint on validation episodes; the best one becomes policy.pt (then
     run evaluate). Writes gait_checks.csv and selection.json (with the time to gait)."""
     from exocrutch.study import GaitCriteria
-    from exocrutch.study.selection import VALIDATION_EPISODES, describe, select_policy
+    from exocrutch.study.selection import describe, select_policy
 
-    episodes = VALIDATION_EPISODES if episodes is None else episodes
-    _at_least(episodes=(episodes, 1), steps=(steps, 1))
+    if episodes is not None:
+        _at_least(episodes=(episodes, 1))
+    _at_least(steps=(steps, 1))
+    from exocrutch.ppo.config import SELECTION_RULES
+
+    if rule is not None and rule not in SELECTION_RULES:
+        _fail(f"--rule {rule!r} must be one of: {', '.join(SELECTION_RULES)}")
     seed_list = _numbers(seeds, int, "seeds")
     try:
         criteria = GaitCriteria.from_overrides(gait)
@@ -307,7 +315,7 @@ def select(
             if not r.is_dir() or not any((r / "checkpoints").glob("ckpt_*.pt")):
                 _fail(f"{r}: not a run folder with checkpoints (checkpoints/ckpt_*.pt)")
         for r in runs:
-            sel = select_policy(r, episodes=episodes, seeds=seed_list, max_steps=steps, criteria=criteria)
+            sel = select_policy(r, episodes=episodes, seeds=seed_list, max_steps=steps, criteria=criteria, rule=rule)
             typer.echo(describe(r, sel))
     except _study_errors() as e:
         _fail(str(e))

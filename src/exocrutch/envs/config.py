@@ -231,8 +231,8 @@ PRESETS: dict[str, dict] = {
              "scales": {"walk": 5.0, "imitation": 5.0, "end_effector": 5.0, "support": 8.0, "foot_slip": 30.0,
                         "swing_clearance": 300.0}},  # v10 (docs/paper.md, "How the preset got here")
 }
-# Frontal-plane freedom, a trial not (yet) adopted (v26, docs/paper.md "How the preset got here"; seeds 0-2: 5 of 6
-# policies walk, agent 1 at 19-23 % of body weight on the crutches): ``gait`` on the model with hip
+# The main crutch-gait preset since 18 Dec 2026 (v26, docs/paper.md "How the preset got here"; seeds 0-4 of the
+# baseline and agent 1 all walk, results/gait_frontal): ``gait`` on the model with hip
 # ab/adduction, ankle inversion and shoulder abduction, the reference swaying the pelvis 3 cm over the stance foot
 # with the feet under the pelvis and 0.28 m steps; the foot term raised (v12), eq. 17's threshold at 5 % of body
 # weight (v14), the foot-slip weight 45 (v20), frontal axes that cannot turn a planted foot (v24) and compliant

@@ -19,6 +19,8 @@ import yaml
 
 UPDATE_IMPLS = ("fused", "autograd")
 UPDATE_THREADS = (1, 2)
+#: tie-breaks of `exocrutch select` among the checkpoints passing the most validation episodes (study/selection.RULES)
+SELECTION_RULES = ("latest", "steadiest")
 #: the env_kwargs key of the batched simulator's thread count (``ExoCrutchVectorEnv(num_threads=...)``)
 SIM_THREADS_KEY = "num_threads"
 #: the vector-env builders a config read from a file may name without --trust-config (issue: opening a colleague's
@@ -93,6 +95,11 @@ class PPOConfig:
     async_update: bool = False
     checkpoint_every: int = 100  # iterations; 0 disables checkpoints (and resume)
     keep_checkpoints: int = 3
+    #: episodes per checkpoint on which `exocrutch select` checks the gait (study/selection.py); not used in training
+    validation_episodes: int = 5
+    #: how `exocrutch select` breaks ties among the checkpoints passing the most episodes: "latest" or
+    #: "steadiest" (the one whose neighbouring checkpoints pass the most; study/selection.RULES)
+    selection_rule: str = "latest"
     tensorboard: bool = True
     progress_bar: bool = True
     #: per-step ``info`` keys logged as per-episode means in progress.csv (when the env provides them), beside
@@ -101,7 +108,8 @@ class PPOConfig:
 
     # fields that may differ between a run and its resumption
     RESUME_MUTABLE = ("total_iterations", "keep_checkpoints", "tensorboard", "progress_bar", "log_episode_means",
-                      "update_threads")
+                      "update_threads", "validation_episodes",
+                      "selection_rule")
 
     def __post_init__(self) -> None:
         self.validate()
@@ -141,10 +149,12 @@ class PPOConfig:
             fail("log_episode_means", "must be a list of info key names")
         if not isinstance(self.env_kwargs, dict) or not all(isinstance(k, str) for k in self.env_kwargs):
             fail("env_kwargs", "must be a mapping with string keys")
+        if self.selection_rule not in SELECTION_RULES:
+            fail("selection_rule", f"must be one of {', '.join(SELECTION_RULES)}")
         if self.vec_env_fn is not None and (not isinstance(self.vec_env_fn, str) or ":" not in self.vec_env_fn):
             fail("vec_env_fn", "must be null or 'package.module:function'")
         for name in ("num_envs", "num_steps", "update_epochs", "minibatch_size", "torch_threads",
-                     "keep_checkpoints"):
+                     "keep_checkpoints", "validation_episodes"):
             if getattr(self, name) < 1:
                 fail(name, "must be >= 1")
         for name in ("total_iterations", "checkpoint_every", "seed"):

@@ -26,11 +26,12 @@ from exocrutch.study.gaitanalysis import GaitCriteria, analyse
 from exocrutch.study.evaluate import EvaluationError, make_eval_env, rollout
 
 VALIDATION_SEED_BASE = 20_000  # validation episode i is reset with seed VALIDATION_SEED_BASE + i
-VALIDATION_EPISODES = 5
 CHECKS_FILE = "gait_checks.csv"
 SELECTION_FILE = "selection.json"
-#: the rule, as written into selection.json
-RULE = "the checkpoint passing the gait verdict on the most validation episodes; the latest among ties"
+#: the rules (PPOConfig.selection_rule), as written into selection.json
+RULES = {"latest": "the checkpoint passing the gait verdict on the most validation episodes; the latest among ties",
+         "steadiest": "the checkpoint passing the gait verdict on the most validation episodes; among ties the one "
+                      "whose neighbouring checkpoints pass the most (their mean), then the latest"}
 CHECK_COLUMNS = ("iteration", "env_steps", "time_s", "passed", "episodes", "margin", "step_length",
                  "swing_clearance_cm", "foot_slip_cm_per_step", "cadence", "failed")
 
@@ -38,7 +39,7 @@ CHECK_COLUMNS = ("iteration", "env_steps", "time_s", "passed", "episodes", "marg
 def margin(metrics: dict, c: GaitCriteria) -> float:
     """How far one episode is inside the verdict's numeric thresholds, as the smallest relative slack of step
     length, cadence, swing clearance and foot slip (0: on a threshold, < 0: outside); reported in
-    gait_checks.csv, not used by :data:`RULE` (as a tie-break it chose worse policies on seed 1, docs/paper.md)."""
+    gait_checks.csv, not used by :data:`RULES` (as a tie-break it chose worse policies on seed 1, docs/paper.md)."""
     slack = ((metrics["step_length"] - c.min_step_length) / c.min_step_length,
              (c.max_cadence - metrics["cadence"]) / c.max_cadence,
              (metrics["swing_clearance_cm"] - c.min_swing_clearance_cm) / c.min_swing_clearance_cm,
@@ -76,17 +77,45 @@ def check_checkpoint(path: Path, env, seeds: list[int], max_steps: int, criteria
             "policy": policy}
 
 
-def select_policy(run_dir: str | Path, episodes: int = VALIDATION_EPISODES, seeds: Iterable[int] | None = None,
+def run_setting(run_dir: str | Path, name: str):
+    """A selection setting of the run (``validation_episodes``, ``selection_rule``) from its config.yaml;
+    PPOConfig's default for runs made before the setting existed."""
+    from exocrutch.ppo.config import PPOConfig
+    from exocrutch.study.evaluate import load_run_config
+
+    return load_run_config(Path(run_dir)).get(name, getattr(PPOConfig, name))
+
+
+def choose(checks: list[dict], rule: str) -> dict:
+    """The chosen check by :data:`RULES` ``[rule]``. "steadiest" trusts a pass more when the checkpoints on
+    either side also pass: PPO's iterates wander, and an isolated pass is more likely a lucky draw of episodes."""
+    passed = [c["passed"] for c in checks]
+
+    def neighbours(i: int) -> float:
+        near = [passed[j] for j in (i - 1, i + 1) if 0 <= j < len(passed)]
+        return sum(near) / len(near) if near else 0.0
+
+    tie = (lambda i: neighbours(i)) if rule == "steadiest" else (lambda i: 0.0)
+    best = max(range(len(checks)), key=lambda i: (passed[i], tie(i), checks[i]["iteration"]))
+    return checks[best]
+
+
+def select_policy(run_dir: str | Path, episodes: int | None = None, seeds: Iterable[int] | None = None,
                   max_steps: int = EPISODE_STEPS, criteria: GaitCriteria | None = None,
-                  progress: bool = True) -> dict[str, Any]:
+                  progress: bool = True, rule: str | None = None) -> dict[str, Any]:
     """Check every kept checkpoint of ``run_dir`` (:func:`check_checkpoint`), write the chosen one's policy
-    as ``policy.pt`` (:data:`RULE`), ``gait_checks.csv`` and ``selection.json``; returns the selection."""
+    as ``policy.pt`` (:data:`RULES`), ``gait_checks.csv`` and ``selection.json``; returns the selection.
+    ``episodes`` / ``rule`` None: the run's ``validation_episodes`` / ``selection_rule`` (:func:`run_setting`)."""
     from exocrutch.ppo.files import atomic_write
 
     run_dir = Path(run_dir)
     paths = sorted((run_dir / "checkpoints").glob("ckpt_*.pt"))
     if not paths:
         raise EvaluationError(f"{run_dir}: no checkpoints to choose from (checkpoints/ckpt_*.pt)")
+    episodes = int(run_setting(run_dir, "validation_episodes")) if episodes is None else episodes
+    rule = run_setting(run_dir, "selection_rule") if rule is None else rule
+    if rule not in RULES:
+        raise EvaluationError(f"selection rule {rule!r} is not one of: {', '.join(RULES)}")
     seed_list = [int(s) for s in seeds] if seeds else [VALIDATION_SEED_BASE + i for i in range(episodes)]
     criteria = criteria or GaitCriteria()
     times = training_times(run_dir)
@@ -100,9 +129,9 @@ def select_policy(run_dir: str | Path, episodes: int = VALIDATION_EPISODES, seed
         env.close()
     for c in checks:
         c["time_s"] = times.get(c["iteration"], float("nan"))
-    chosen = max(checks, key=lambda c: (c["passed"], c["iteration"]))
+    chosen = choose(checks, rule)
     first = next((c for c in checks if c["passed"] == c["episodes"]), None)
-    selection = {"rule": RULE, "validation_seeds": seed_list, "criteria": criteria.to_dict(),
+    selection = {"rule": RULES[rule], "rule_name": rule, "validation_seeds": seed_list, "criteria": criteria.to_dict(),
                  "selected_iteration": chosen["iteration"], "selected_passed": chosen["passed"],
                  "first_passing": None if first is None else {k: first[k] for k in ("iteration", "env_steps",
                                                                                      "time_s")},
