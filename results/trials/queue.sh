@@ -100,7 +100,7 @@ case "${1:-}" in
   gait_frontal) SET=(); PRESET=gait_frontal; SELECT=(--episodes 10 --rule steadiest) ;;
   gf-sagittal) SET=(--set env_kwargs.frontal_plane=false --set env_kwargs.lateral_sway=0
             --set env_kwargs.frontal_axes=urdf); PRESET=gait_frontal
-       WEIGHTS=40000 ;;
+       WEIGHTS=${WEIGHTS:-40000} ;;   # WEIGHTS="0 40000": the baseline too
   gf-no-sway) SET=(--set env_kwargs.lateral_sway=0); PRESET=gait_frontal; WEIGHTS=40000 ;;
   gf-no-foot-support) SET=(--set env_kwargs.w_foot_support=0); PRESET=gait_frontal; WEIGHTS=40000 ;;
   gf-threshold-3mm) SET=(--set env_kwargs.crutch_contact_threshold=0.003); PRESET=gait_frontal; WEIGHTS=40000 ;;

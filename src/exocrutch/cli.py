@@ -298,14 +298,13 @@ def select(
 ):
     """Gait verdict of every kept checkpoint on validation episodes; the best one becomes policy.pt (then
     run evaluate). Writes gait_checks.csv and selection.json (with the time to gait)."""
+    from exocrutch.ppo.config import SELECTION_RULES
     from exocrutch.study import GaitCriteria
     from exocrutch.study.selection import describe, select_policy
 
     if episodes is not None:
         _at_least(episodes=(episodes, 1))
     _at_least(steps=(steps, 1))
-    from exocrutch.ppo.config import SELECTION_RULES
-
     if rule is not None and rule not in SELECTION_RULES:
         _fail(f"--rule {rule!r} must be one of: {', '.join(SELECTION_RULES)}")
     seed_list = _numbers(seeds, int, "seeds")

@@ -108,8 +108,7 @@ class PPOConfig:
 
     # fields that may differ between a run and its resumption
     RESUME_MUTABLE = ("total_iterations", "keep_checkpoints", "tensorboard", "progress_bar", "log_episode_means",
-                      "update_threads", "validation_episodes",
-                      "selection_rule")
+                      "update_threads", "validation_episodes", "selection_rule")
 
     def __post_init__(self) -> None:
         self.validate()

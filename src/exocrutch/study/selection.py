@@ -95,7 +95,7 @@ def choose(checks: list[dict], rule: str) -> dict:
         near = [passed[j] for j in (i - 1, i + 1) if 0 <= j < len(passed)]
         return sum(near) / len(near) if near else 0.0
 
-    tie = (lambda i: neighbours(i)) if rule == "steadiest" else (lambda i: 0.0)
+    tie = neighbours if rule == "steadiest" else (lambda i: 0.0)
     best = max(range(len(checks)), key=lambda i: (passed[i], tie(i), checks[i]["iteration"]))
     return checks[best]
 
