@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
-# The `gait` preset's runs (every weight and seed found in RUNS_DIR): finish each run at its last
-# checkpoint, choose its policy by the gait verdict on validation episodes (exocrutch select, reset seeds from
-# 20000; 5 for gait, 10 for gait_frontal: the run's validation_episodes), evaluate it on 5 other episodes
-# (Table V metrics and the gait analysis, seeds 10000-10004), make Table V, Fig. 4, the gait pictures (annotated strip, video, footfall diagram, gait-cycle angles) and the HTML
-# report, export each policy to ONNX and copy the small artifacts here. Usage: bash results/gait/collect.sh [RUNS_DIR]
+# The `gait` preset's runs (every weight and seed found in RUNS_DIR): finish each run at its last checkpoint,
+# choose its policy by the gait verdict on validation episodes (exocrutch select, reset seeds from 20000; 5 for
+# gait, 10 for gait_frontal: the run's validation_episodes), evaluate it on 5 other episodes (Table V metrics and
+# the gait analysis, seeds 10000-10004), make Table V, Fig. 4, the gait pictures (annotated strip, video,
+# footfall diagram, gait-cycle angles) and the HTML report, export each policy to ONNX and copy the small
+# artifacts here. Usage: bash results/gait/collect.sh [RUNS_DIR]
 # The runs were trained with (results/gait/COMMANDS.md):
 #   exocrutch train --preset gait --w-crutch W --seed S --run-dir runs/v10b/wW-sS --set progress_bar=false
 set -euo pipefail
