@@ -39,7 +39,7 @@
 #   gait_frontal: the adopted preset itself (= v26), each policy chosen on 10 validation episodes instead of 5, ties
 #        broken by the neighbouring checkpoints (selection_rule steadiest; docs/paper.md, "Choosing the policy")
 #   gf-sagittal, gf-no-sway, gf-no-foot-support, gf-threshold-3mm: the ablation of gait_frontal
-#        (w = 4e4 only), one of its additions over gait left out each: the frontal-plane joints (and with them the
+#        (w = 4e4; gf-sagittal also the baseline), one addition over gait left out each: the frontal-plane joints (and the
 #        sway), the 3 cm sway, the feet's support term
 #        (foot_support 6), eq. 17's 1.6 mm threshold (gait's 3 mm); v25 is gait_frontal with 0.26 m steps
 #   v25-no-level-axes, v25-no-slip-45: the ablation of v25's additions over v19 (w = 4e4 only), one left out each
