@@ -206,14 +206,14 @@ class ModelConfig:
     noslip_iterations: int = 0
     #: False: the paper's ten sagittal joints. True: also hip ab/adduction and ankle inversion/eversion
     #: (exoskeleton motors, as Atalante's) and shoulder ab/adduction (the arm's motor), ``FRONTAL_JOINTS``: the
-    #: body can shift its weight over the stance foot and place the crutches wider (docs/paper.md, frontal plane)
+    #: body can shift its weight over the stance foot and place the crutches wider (docs/presets.md, "frontal plane")
     frontal_plane: bool = False
     #: the frontal joints' axes (with ``frontal_plane``). "urdf": the subject's, inversion before the ankle's pitch
     #: and the hip ab/adduction axis in the pelvis' x, so that turning either turns a planted foot about the
     #: vertical (the inversion axis follows the shank's pitch, the hip's the trunk lean). "level": the ankle's
     #: pitch first and the inversion in the foot (the anatomical order, talocrural then subtalar), the hip
     #: ab/adduction axis turned up by ``HIP_ABDUCTION_AXIS_TILT``: the frontal joints no longer twist a planted
-    #: foot (docs/paper.md, frontal plane)
+    #: foot (docs/presets.md, "frontal plane")
     frontal_axes: str = "urdf"
     exo: ExoConfig = field(default_factory=ExoConfig)
     crutch: CrutchConfig = field(default_factory=CrutchConfig)

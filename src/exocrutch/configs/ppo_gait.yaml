@@ -1,5 +1,5 @@
 # PPO preset for a real crutch gait: ppo_tuned.yaml on the environment's "gait" preset (a reference four-point
-# gait with residual PD targets, gait clock, RSI, imitation and support-schedule terms; docs/paper.md).
+# gait with residual PD targets, gait clock, RSI, imitation and support-schedule terms; docs/presets.md).
 env_id: ExoCrutch-v0
 env_kwargs: {preset: gait, num_threads: 1}
 num_envs: 16                # 16 copies x 128 steps = 2048 steps per iteration, as the paper preset
@@ -15,7 +15,7 @@ ent_coef_decay: 0.99
 gae_lambda: 0.95
 gamma: 0.99
 learning_rate: 0.0003
-anneal_lr: true             # v9: linear decay to 0 over the 500 iterations; v7 drifted late (docs/paper.md)
+anneal_lr: true             # v9: linear decay to 0 over the 500 iterations; v7 drifted late (docs/history.md)
 adam_eps: 1.0e-05
 vf_coef: 0.5
 clip_vloss: false

@@ -1,6 +1,6 @@
 # PPO preset for a crutch gait on the model with frontal-plane joints: ppo_gait.yaml on the environment's
-# "gait_frontal" preset (docs/paper.md, "How the preset got here", v26), each policy chosen on 10 validation
-# episodes by the steadiest rule (docs/paper.md, "Choosing the policy"). results/gait_frontal.
+# "gait_frontal" preset (docs/history.md, v26), each policy chosen on 10 validation
+# episodes by the steadiest rule (docs/gait_analysis.md, "Choosing the policy"). results/gait_frontal.
 env_id: ExoCrutch-v0
 env_kwargs: {preset: gait_frontal, num_threads: 1}
 num_envs: 16                # 16 copies x 128 steps = 2048 steps per iteration, as the paper preset
@@ -16,7 +16,7 @@ ent_coef_decay: 0.99
 gae_lambda: 0.95
 gamma: 0.99
 learning_rate: 0.0003
-anneal_lr: true             # v9: linear decay to 0 over the 500 iterations; v7 drifted late (docs/paper.md)
+anneal_lr: true             # v9: linear decay to 0 over the 500 iterations; v7 drifted late (docs/history.md)
 adam_eps: 1.0e-05
 vf_coef: 0.5
 clip_vloss: false
@@ -36,7 +36,7 @@ torch_threads: 1
 checkpoint_every: 50
 keep_checkpoints: 100       # all of them, for `exocrutch select` (~1 MB each)
 validation_episodes: 10     # `exocrutch select` checks each checkpoint on 10 episodes instead of 5
-selection_rule: steadiest   # ties: the checkpoint whose neighbours pass the most (docs/paper.md, "Choosing the policy")
+selection_rule: steadiest   # ties: the checkpoint whose neighbours pass the most (docs/gait_analysis.md, "Choosing the policy")
 tensorboard: true
 progress_bar: true
 log_episode_means: [crutch_load_bw, x_velocity]   # per-episode means in progress.csv

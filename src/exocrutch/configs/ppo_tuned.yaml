@@ -1,5 +1,5 @@
 # PPO preset that learns on a CPU budget: the paper's algorithm (Tables II-III) with a batched rollout and the
-# environment's "tuned" reward preset. Differences from ppo_paper.yaml, each with its reason, in docs/paper.md.
+# environment's "tuned" reward preset. Differences from ppo_paper.yaml, each with its reason, in docs/presets.md.
 env_id: ExoCrutch-v0
 env_kwargs: {preset: tuned, num_threads: 1}
 num_envs: 16                # 16 copies x 128 steps = 2048 steps per iteration, as the paper preset

@@ -68,7 +68,7 @@ class EnvConfig:
     #: N·m/rad and N·m·s/rad of the ankle inversion servos (``frontal_plane``); None: the legs' gains. A compliant
     #: inversion lets a loaded sole stay flat on the floor when the shank tilts sideways, as the spring-loaded
     #: ankles of clinical exoskeletons do; the legs' 1000 N·m/rad roll it onto an edge, and the feet slide
-    #: (docs/paper.md, "ankle inversion servo")
+    #: (docs/presets.md, "ankle inversion servo")
     pd_ankle_inversion_stiffness: float | None = None
     pd_ankle_inversion_damping: float | None = None
     arm_pd_stiffness: float = 300.0  # N·m/rad, only with arm_control="pd"
@@ -89,7 +89,7 @@ class EnvConfig:
     crutch_force_exponent: int = 2  # §III squares the displacements; eq. 15 as printed is linear (1)
     # --- eq. 17 r_ensure_crutch_contact
     crutch_contact_threshold: float = 0.003  # m
-    # --- the reference gait (beyond the paper; docs/paper.md "A real crutch gait")
+    # --- the reference gait (beyond the paper; docs/presets.md "A real crutch gait")
     #: None: the paper's task. "four_point": PD targets are a reference four-point crutch gait plus the
     #: policy's residual (``pd_action_scale`` rad per unit action), the observation gains the gait clock
     reference: str | None = None
@@ -103,11 +103,11 @@ class EnvConfig:
     foot_shift: float = -0.06
     #: m; the crutch tips' height above the floor in their stance, in the reference (0: on the floor, springs
     #: uncompressed, as the feet). A probe of whether the feet's sink under load presses the planted tips into
-    #: their springs (docs/paper.md, "frontal plane": it hardly does; the arms' PD is compliant)
+    #: their springs (docs/presets.md, "frontal plane": it hardly does; the arms' PD is compliant)
     crutch_rise: float = 0.0
     #: m; with ``frontal_plane``, the reference shifts the pelvis sideways over the stance foot, by this much at
     #: the middle of each foot's swing (``reference.lateral_sway``), so the stance foot carries the weight the
-    #: crutches carry in the sagittal model (docs/paper.md, frontal plane)
+    #: crutches carry in the sagittal model (docs/presets.md, "frontal plane")
     lateral_sway: float = 0.0
     reference_state_init: bool = True  # reset at a random phase of the reference (DeepMimic's RSI)
     #: with a reference: the observation ends with sin, cos of the gait phase (False: the policy must infer
@@ -224,14 +224,14 @@ PRESETS: dict[str, dict] = {
     # A real crutch gait: ``tuned`` plus residual PD targets about a reference four-point gait, the gait clock
     # in the observation, reset at random phases, and five terms (GAIT_TERMS): imitation of the reference joint
     # angles and support places, a support schedule (each foot and crutch loaded when the reference has it on the
-    # ground, unloaded in its swing), foot slip and swing clearance. Weights and reasons in docs/paper.md.
+    # ground, unloaded in its swing), foot slip and swing clearance. Weights and reasons in docs/presets.md.
     "gait": {"c_walk": 100.0, "action_mode": "pd", "healthy_pitch_range": (-0.3, 1.2), "reference": "four_point",
              "pd_action_scale": 0.3, "pd_leg_action_scale": 0.1, "pd_leg_stiffness": 1000.0, "pd_leg_damping": 50.0, "pd_arm_stiffness": 300.0,
              "pd_arm_damping": 10.0, "crutch_tip_lateral": 0.15,
              "scales": {"walk": 5.0, "imitation": 5.0, "end_effector": 5.0, "support": 8.0, "foot_slip": 30.0,
-                        "swing_clearance": 300.0}},  # v10 (docs/paper.md, "How the preset got here")
+                        "swing_clearance": 300.0}},  # v10 (docs/history.md)
 }
-# The main crutch-gait preset since 18 Dec 2026 (v26, docs/paper.md "How the preset got here"; seeds 0-4 of the
+# The main crutch-gait preset since 18 Dec 2026 (v26, docs/history.md; seeds 0-4 of the
 # baseline and agent 1 all walk, results/gait_frontal): ``gait`` on the model with hip
 # ab/adduction, ankle inversion and shoulder abduction, the reference swaying the pelvis 3 cm over the stance foot
 # with the feet under the pelvis and 0.28 m steps; the foot term raised (v12), eq. 17's threshold at 5 % of body

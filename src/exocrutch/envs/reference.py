@@ -7,7 +7,7 @@ planned in Cartesian space and solved for the ten joints:
 * the pelvis moves forward at ``v = 2·step_length / period`` with the standing pose's trunk lean, lowered by
   ``pelvis_drop`` so the legs reach the longer steps with the knees slightly bent;
 * the four supports swing one after another, each for a quarter of the cycle, in the four-point order
-  (right crutch, left foot, left crutch, right foot; Table of crutch gaits in docs/paper.md); a support in
+  (right crutch, left foot, left crutch, right foot; the crutch gaits in docs/gait_analysis.md, "pattern"); a support in
   stance stays where it landed, one in swing moves one stride (``2·step_length``) forward along a
   minimum-jerk path, lifted by ``sin²`` to ``foot_lift`` / ``crutch_lift`` at mid-swing;
 * feet stay flat (eqs. 11–12: foot pitch 0) and the supports' mean positions relative to the pelvis are the

@@ -16,7 +16,7 @@ curves. The four *supports* are the two feet (four spheres each) and the two cru
 * **pattern** (:func:`name_pattern`): the crutch gait named from the order of the four supports' touchdowns.
 * **verdict** (:func:`check_criteria`): ``crutch_gait`` is true when every threshold of :class:`GaitCriteria` holds.
 
-Each default and its reason is recorded in docs/paper.md ("Gait analysis").
+Each default and its reason is recorded in docs/gait_analysis.md.
 """
 
 from __future__ import annotations
@@ -62,7 +62,7 @@ class GaitCriteriaError(ValueError):
 
 @dataclass(frozen=True)
 class GaitCriteria:
-    """How events are read and what counts as a crutch gait. Reasons and sources of each default: docs/paper.md."""
+    """How events are read and what counts as a crutch gait. Reasons and sources of each default: docs/gait_analysis.md."""
 
     # --- events
     touchdown_bw: float = 0.05  # a support touches down when its load rises above this share of body weight ...

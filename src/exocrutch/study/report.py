@@ -77,7 +77,7 @@ def gait_to_html(gait: list[dict[str, Any]], criteria: dict | None) -> str:
                    "(four-point, two-point, swing-to, swing-through), not <i>none</i>. Events: a support is loaded "
                    f"above {100 * criteria['touchdown_bw']:g} % body weight until below "
                    f"{100 * criteria['liftoff_bw']:g} %, phases shorter than {1000 * criteria['min_phase_s']:g} ms "
-                   "merged. Reasons and sources: docs/paper.md (Gait analysis).</p>")
+                   "merged. Reasons and sources: docs/gait_analysis.md.</p>")
     return "\n".join(out)
 
 

@@ -39,7 +39,7 @@ CHECK_COLUMNS = ("iteration", "env_steps", "time_s", "passed", "episodes", "marg
 def margin(metrics: dict, c: GaitCriteria) -> float:
     """How far one episode is inside the verdict's numeric thresholds, as the smallest relative slack of step
     length, cadence, swing clearance and foot slip (0: on a threshold, < 0: outside); reported in
-    gait_checks.csv, not used by :data:`RULES` (as a tie-break it chose worse policies on seed 1, docs/paper.md)."""
+    gait_checks.csv, not used by :data:`RULES` (as a tie-break it chose worse policies on seed 1, docs/history.md, v7)."""
     slack = ((metrics["step_length"] - c.min_step_length) / c.min_step_length,
              (c.max_cadence - metrics["cadence"]) / c.max_cadence,
              (metrics["swing_clearance_cm"] - c.min_swing_clearance_cm) / c.min_swing_clearance_cm,
