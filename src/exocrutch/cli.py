@@ -6,6 +6,7 @@ command cannot use -- is one line on stderr, ``error: ...``, and exit status 2, 
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 from typing import Optional
@@ -37,14 +38,16 @@ def _fail(msg: str) -> None:
 def _at_least(**values) -> None:
     """``--name`` must be >= its bound: ``_at_least(episodes=(episodes, 1))``."""
     for name, (value, bound) in values.items():
-        if value < bound:
-            _fail(f"--{name.replace('_', '-')} {value:g} must be >= {bound:g}")
+        if not math.isfinite(value) or value < bound:
+            _fail(f"--{name.replace('_', '-')} {value:g} must be " + (f">= {bound:g}" if math.isfinite(value) else
+                                                                        f"a finite number >= {bound:g}"))
 
 
 def _positive(**values) -> None:
     for name, value in values.items():
-        if not value > 0:
-            _fail(f"--{name.replace('_', '-')} {value:g} must be > 0")
+        if not (math.isfinite(value) and value > 0):
+            _fail(f"--{name.replace('_', '-')} {value:g} must be " + ("> 0" if math.isfinite(value) else
+                                                                        "a finite number > 0"))
 
 
 def _suffix(path: Optional[Path], option: str, allowed: tuple[str, ...]) -> None:
@@ -67,6 +70,10 @@ def model(
                                                    "inversion, shoulder abduction (ModelConfig.frontal_plane)"),
     frontal_axes: str = typer.Option("urdf", help="the frontal joints' axes: urdf (the subject's) or level (none "
                                                  "turns a planted foot; ModelConfig.frontal_axes)"),
+    height: Optional[float] = typer.Option(None, help="a user's stature [m], 1.40-2.05: the subject scaled segment "
+                                                      "by segment (de Leva 1996; docs/users.md); with --mass"),
+    mass: Optional[float] = typer.Option(None, help="the user's body mass [kg], 35-150 (BMI 15-45); with --height"),
+    sex: Optional[str] = typer.Option(None, help="the user's sex for the segment table: m or f (default m)"),
 ):
     """Build the human–exoskeleton–crutch model; print its summary and quiet-standing loads."""
     import numpy as np
@@ -85,7 +92,7 @@ def model(
         except RenderError as e:
             _fail(str(e))
     try:
-        cfg = ModelConfig(frontal_plane=frontal_plane, frontal_axes=frontal_axes)
+        cfg = ModelConfig(frontal_plane=frontal_plane, frontal_axes=frontal_axes, height=height, mass=mass, sex=sex)
         cfg = cfg if urdf is None else cfg.replace(urdf=str(urdf))
         spec = build_spec(cfg)
         mdl = spec.compile()
@@ -193,12 +200,14 @@ def _numbers(text: Optional[str], kind=float, what: str = "value") -> Optional[l
         return None
     try:
         vals = [kind(float(t)) if kind is int else kind(t) for t in text.replace(" ", "").split(",") if t]
-    except ValueError:
+    except (ValueError, OverflowError):  # int('inf') overflows
         _fail(f"--{what}: {text!r} is not a comma-separated list of numbers")
     if kind is int and any(float(t) != int(float(t)) for t in text.split(",") if t.strip()):
         _fail(f"--{what}: {text!r} must be integers")
     if not vals:
         _fail(f"--{what}: empty list")
+    if not all(math.isfinite(v) for v in vals):
+        _fail(f"--{what}: {text!r} must be finite numbers (not nan or inf)")
     return vals
 
 

@@ -49,6 +49,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from exocrutch import anthropometry
+
 ASSETS = resources.files("exocrutch") / "assets"
 DEFAULT_URDF = Path(str(ASSETS / "humanSubject01_48dof.urdf"))
 
@@ -219,8 +221,16 @@ class ModelConfig:
     crutch: CrutchConfig = field(default_factory=CrutchConfig)
     springs: SpringConfig = field(default_factory=SpringConfig)
     pose: PoseConfig = field(default_factory=PoseConfig)
+    #: a person from a few numbers (docs/users.md): stature [m], body mass [kg] and sex ("m" | "f"; None: "m")
+    #: scale the subject segment by segment with de Leva's table (``exocrutch.anthropometry``). None: the
+    #: subject as it is
+    height: float | None = None
+    mass: float | None = None
+    sex: str | None = None
 
     def __post_init__(self):
+        self._check_user()
+        _check_field_types(self)
         allowed = ("euler", "implicit", "implicitfast", "rk4")
         if self.integrator not in allowed:
             raise ModelError(f"integrator={self.integrator!r} is not one of {allowed}")
@@ -240,8 +250,39 @@ class ModelConfig:
                 if isinstance(v, (int, float)) and v < 0:
                     raise ModelError(f"{name}.{f.name}={v} must be >= 0")
 
+    def _check_user(self) -> None:
+        if self.height is None and self.mass is None and self.sex is None:
+            return
+        if self.height is None or self.mass is None:
+            raise ModelError(f"height={self.height!r}, mass={self.mass!r}: a user needs both (or neither)")
+        try:
+            anthropometry.check_user(self.height, self.mass, self.user_sex)
+        except anthropometry.UserError as e:
+            raise ModelError(str(e)) from None
+
+    @property
+    def user_sex(self) -> str:
+        """The sex whose table columns scale the subject: ``sex``, or "m" when it is None."""
+        return "m" if self.sex is None else self.sex
+
     def replace(self, **kw) -> "ModelConfig":
         return dataclasses.replace(self, **kw)
+
+
+def _check_field_types(cfg, prefix: str = "") -> None:
+    """Booleans must be booleans (a non-empty string such as "no" would be true) and numbers finite, in ``cfg``
+    and its nested configs (exo, crutch, springs, pose)."""
+    for f in dataclasses.fields(cfg):
+        v, name = getattr(cfg, f.name), prefix + f.name
+        if dataclasses.is_dataclass(v):
+            _check_field_types(v, name + ".")
+        elif str(f.type) == "bool" and not isinstance(v, bool):
+            raise ModelError(f"{name}={v!r} is not allowed: it must be true or false")
+        elif isinstance(v, (int, float)) and not isinstance(v, bool) and not np.isfinite(v):
+            raise ModelError(f"{name}={v!r} is not allowed: it must be a finite number")
+        elif str(f.type).startswith("float") and not (v is None and "None" in str(f.type)) and (
+                isinstance(v, bool) or not isinstance(v, (int, float))):
+            raise ModelError(f"{name}={v!r} is not allowed: it must be a number")
 
 
 # --------------------------------------------------------------------------------------------- loading
@@ -339,6 +380,19 @@ def _load_human(cfg: ModelConfig) -> mujoco.MjSpec:
     return spec
 
 
+def _human(cfg: ModelConfig) -> tuple[mujoco.MjSpec, dict | None]:
+    """The subject, scaled to ``cfg``'s user if it names one; and the legs' scales (None: the subject's)."""
+    spec = _load_human(cfg)
+    if cfg.height is None:
+        return spec, None
+    return spec, anthropometry.scale_human(spec, cfg.height, cfg.mass, cfg.user_sex)
+
+
+def human_spec(cfg: ModelConfig | None = None) -> mujoco.MjSpec:
+    """The human alone (URDF link names, joints kept as ``cfg`` asks, scaled to its user), before the exoskeleton."""
+    return _human(cfg or ModelConfig())[0]
+
+
 # --------------------------------------------------------------------------------------------- building
 def _add_static(parent, name, mass, geoms, rgba):
     """A welded child body (fused into its parent at compile time) carrying mass through its geoms."""
@@ -349,7 +403,12 @@ def _add_static(parent, name, mass, geoms, rgba):
     return body
 
 
-def _add_exoskeleton(spec: mujoco.MjSpec, exo: ExoConfig) -> None:
+def _add_exoskeleton(spec: mujoco.MjSpec, exo: ExoConfig, legs: dict | None = None) -> None:
+    """The exoskeleton's links on the pelvis and legs; ``legs`` (``anthropometry.scale_human``): each leg
+    segment's (length, width) scale, which the bars' lengths and lateral offsets follow (None: the subject's)."""
+    legs = legs or {}
+    thigh, shank = legs.get("thigh", (1.0, 1.0)), legs.get("shank", (1.0, 1.0))
+    foot_len, foot_height = legs.get("foot", (1.0, 1.0))
     grey = [0.25, 0.3, 0.35, 1]
     cap, box = mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_BOX
     pelvis = spec.body("Pelvis")
@@ -359,22 +418,23 @@ def _add_exoskeleton(spec: mujoco.MjSpec, exo: ExoConfig) -> None:
     ], grey)
     for s, side in SIDES.items():
         sign = -1.0 if s == "r" else 1.0
-        y = sign * 0.075  # bars on the lateral side of the limb (limb radius ≈ 0.04–0.06 m)
+        y = sign * 0.075 * thigh[1]  # bars on the lateral side of the limb (limb radius ≈ 0.04–0.06 m)
         upper = spec.body(f"{side}UpperLeg")
         _add_static(upper, f"exo_thigh_{s}", exo.thigh_mass, [
-            (cap, dict(size=[0.018, 0], fromto=[0, y, -0.03, 0, y, -0.42])),
+            (cap, dict(size=[0.018, 0], fromto=[0, y, -0.03 * thigh[0], 0, y, -0.42 * thigh[0]])),
             (mujoco.mjtGeom.mjGEOM_CYLINDER, dict(size=[0.045, 0.025], pos=[0, y, 0],
                                                    quat=_quat_axis([1, 0, 0], np.pi / 2))),  # hip motor
         ], grey)
+        y = sign * 0.075 * shank[1]
         lower = spec.body(f"{side}LowerLeg")
         _add_static(lower, f"exo_shank_{s}", exo.shank_mass, [
-            (cap, dict(size=[0.015, 0], fromto=[0, 0.9 * y, -0.03, 0, 0.9 * y, -0.36])),
+            (cap, dict(size=[0.015, 0], fromto=[0, 0.9 * y, -0.03 * shank[0], 0, 0.9 * y, -0.36 * shank[0]])),
             (mujoco.mjtGeom.mjGEOM_CYLINDER, dict(size=[0.04, 0.022], pos=[0, y, 0],
                                                    quat=_quat_axis([1, 0, 0], np.pi / 2))),  # knee motor
         ], grey)
         foot = spec.body(f"{side}Foot")
         _add_static(foot, f"exo_foot_{s}", exo.foot_mass, [
-            (box, dict(size=[0.07, 0.006, 0.02], pos=[0.03, 0.7 * y, -0.05])),  # stirrup / foot plate side
+            (box, dict(size=[0.07 * foot_len, 0.006, 0.02], pos=[0.03 * foot_len, 0.7 * y, -0.05 * foot_height])),  # stirrup / foot plate side
             (mujoco.mjtGeom.mjGEOM_CYLINDER, dict(size=[0.035, 0.02], pos=[0, 0.75 * y, 0],
                                                    quat=_quat_axis([1, 0, 0], np.pi / 2))),  # ankle motor
         ], grey)
@@ -658,12 +718,12 @@ def _add_sensors(spec: mujoco.MjSpec) -> None:
 def build_spec(cfg: ModelConfig | None = None) -> mujoco.MjSpec:
     """The full model as an ``MjSpec`` (edit it further before compiling if you like)."""
     cfg = cfg or ModelConfig()
-    spec = _load_human(cfg)
+    spec, legs = _human(cfg)
     _rename_joints(spec)
     if cfg.frontal_axes == "level":
         _level_frontal_axes(spec)
     _add_world(spec, cfg)
-    _add_exoskeleton(spec, cfg.exo)
+    _add_exoskeleton(spec, cfg.exo, legs)
     feet = {s: _foot_geometry(spec, side) for s, side in SIDES.items()}
     _add_foot_springs(spec, cfg.springs, feet)
     fit = _fit_crutches(spec, cfg, feet)
@@ -806,6 +866,9 @@ def summary(model: mujoco.MjModel, cfg: ModelConfig | None = None) -> str:
              "contact spheres": len(SPRINGS) * cfg.springs.sphere_mass}
     lines.append(f"  human {m_total - sum(parts.values()):.2f} kg + " + " + ".join(
         f"{k} {v:.2f} kg" for k, v in parts.items()))
+    if cfg.height is not None:
+        lines.append(f"  user: {cfg.height:.3f} m, {cfg.mass:.1f} kg, sex {cfg.user_sex}, the subject scaled segment by "
+                     "segment with de Leva (1996) Table 4 (docs/users.md)")
     lines.append(f"timestep {model.opt.timestep} s, integrator "
                  f"{mujoco.mjtIntegrator(model.opt.integrator).name.removeprefix('mjINT_').lower()}")
     lines.append("bodies (after fusing static children): " + ", ".join(

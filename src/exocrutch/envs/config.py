@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 
 from exocrutch.model import FRONTAL_AXES, PoseConfig
@@ -27,9 +28,30 @@ PAPER_SCALES = {"walk": 1.0, "walk_straight": 1.0, "dont_fall": 5.0, "action": 0
                 "foot_slip": 0.0, "swing_clearance": 0.0, "foot_support": 0.0}
 
 
+def _is_number(v) -> bool:
+    """A finite real number (not a bool: a YAML ``no`` is False, and False is no weight)."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
 def _check_nonnegative(name: str, v) -> None:
-    if not isinstance(v, (int, float)) or isinstance(v, bool) or v < 0:
-        raise EnvConfigError(f"{name}={v!r} is not allowed: it must be a number >= 0")
+    if not _is_number(v) or v < 0:
+        raise EnvConfigError(f"{name}={v!r} is not allowed: it must be a finite number >= 0")
+
+
+def _check_types(cfg) -> None:
+    """Every field of the type its annotation names: booleans true or false, numbers finite (nan, inf and
+    1e400 would train a policy of NaNs), ranges pairs of finite numbers; ``None`` where the annotation allows."""
+    for f in dataclasses.fields(cfg):
+        v, t = getattr(cfg, f.name), str(f.type)
+        if v is None and "None" in t:
+            continue
+        if t == "bool" and not isinstance(v, bool):
+            raise EnvConfigError(f"{f.name}={v!r} is not allowed: it must be true or false")
+        if t.startswith(("float", "int")) and not _is_number(v):
+            raise EnvConfigError(f"{f.name}={v!r} is not allowed: it must be a finite number")
+        if t.startswith("tuple[float, float]") and not (
+                isinstance(v, (tuple, list)) and len(v) == 2 and all(_is_number(x) for x in v)):
+            raise EnvConfigError(f"{f.name}={v!r} is not allowed: it must be a pair of finite numbers (min, max)")
 
 
 @dataclass(frozen=True)
@@ -135,6 +157,9 @@ class EnvConfig:
                    "support_stance_bw", "swing_clearance", "lateral_sway")
 
     def __post_init__(self):
+        _check_types(self)
+        if not isinstance(self.scales, dict):
+            raise EnvConfigError(f"scales={self.scales!r} is not allowed: it must be a mapping of term to weight")
         for name in self.NONNEGATIVE:
             _check_nonnegative(name, getattr(self, name))
         for name in ("pd_ankle_inversion_stiffness", "pd_ankle_inversion_damping"):  # None: the legs' gains

@@ -22,6 +22,7 @@ those that crashed before their first checkpoint.
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import sys
@@ -70,8 +71,8 @@ class SweepSpec:
         self.seeds = [int(s) for s in self.seeds]
         if not self.weights or not self.seeds:
             raise SweepError("the sweep needs at least one weight and one seed")
-        if any(w < 0 for w in self.weights):
-            raise SweepError(f"weights must be >= 0, got {self.weights}")
+        if any(not math.isfinite(w) or w < 0 for w in self.weights):
+            raise SweepError(f"weights must be finite numbers >= 0, got {self.weights}")
         if len(set(self.weights)) != len(self.weights) or len(set(self.seeds)) != len(self.seeds):
             raise SweepError("weights and seeds must not repeat")
 
