@@ -30,6 +30,23 @@ def _root():
         _fail(str(e))
 
 
+def _env_presets() -> str:
+    """The environment presets (envs.config.PRESETS) for help texts: "paper | tuned | ..."."""
+    from exocrutch.glbackend import RenderError, check_mujoco_gl
+
+    try:  # importing MuJoCo with a bad MUJOCO_GL fails: the callback above reports that in one line
+        check_mujoco_gl()
+    except RenderError:
+        return "see exocrutch.envs.config.PRESETS"
+    from exocrutch.envs.config import PRESETS
+
+    return " | ".join(PRESETS)
+
+
+#: the command line's PPO preset: the one that walks (results/gait_frontal); ``--preset paper`` is the paper's
+DEFAULT_PRESET = "gait_frontal"
+
+
 def _fail(msg: str) -> None:
     typer.secho(f"error: {' '.join(str(msg).split())}", err=True, fg=typer.colors.RED)
     raise typer.Exit(2)
@@ -124,8 +141,10 @@ def model(
 
 @app.command()
 def train(
-    preset: str = typer.Option("paper", help="PPO preset (configs/ppo_<name>.yaml) or a YAML file"),
-    w_crutch: Optional[float] = typer.Option(None, help="w_crutch_reaction_force (Table IV); 0 = baseline"),
+    preset: str = typer.Option(DEFAULT_PRESET, help="PPO preset (configs/ppo_<name>.yaml: gait_frontal walks; "
+                               "paper is the paper's exact setup) or a YAML file"),
+    w_crutch: Optional[float] = typer.Option(None, help="w_crutch_reaction_force (Table IV); 0 = baseline "
+                                             "(default: the preset's; 4e4 = agent 1)"),
     seed: int = typer.Option(0, help="random seed"),
     run_dir: Optional[Path] = typer.Option(None, help="run folder (default runs/<preset>-w<w>-s<seed>-<time>)"),
     resume: Optional[Path] = typer.Option(None, help="continue this run folder from its last checkpoint (also a "
@@ -226,11 +245,16 @@ def _study_errors():
 @app.command()
 def sweep(
     sweep_dir: Path = typer.Argument(..., help="sweep folder (created; re-running continues it)"),
-    weights: Optional[str] = typer.Option(None, help="w_crutch_reaction_force values (Table IV; 0 = baseline; "
-                                          "default: the paper's, study.PAPER_WEIGHTS)"),
-    seeds: Optional[str] = typer.Option(None, help="seeds, the same for every weight (default: study.PAPER_SEEDS)"),
-    preset: str = typer.Option("paper", help="PPO preset (configs/ppo_<name>.yaml) or a YAML file"),
-    env_preset: Optional[str] = typer.Option(None, help="environment preset (paper | tuned) -> env_kwargs.preset"),
+    weights: Optional[str] = typer.Option(None, help="w_crutch_reaction_force values, comma-separated (Table IV; "
+                                          "0 = baseline; default: 0,40000; with --preset paper the paper's "
+                                          "0,10000,20000,30000,40000)"),
+    seeds: Optional[str] = typer.Option(None, help="seeds, the same for every weight (default: 0; with --preset "
+                                        "paper 0,1,2,3,4)"),
+    preset: str = typer.Option(DEFAULT_PRESET, help="PPO preset (configs/ppo_<name>.yaml: gait_frontal walks and "
+                               "asks for select; paper is the paper's exact setup, 25 runs x 8000 iterations) or a "
+                               "YAML file"),
+    env_preset: Optional[str] = typer.Option(None, help=f"environment preset ({_env_presets()}) -> "
+                                             "env_kwargs.preset (default: the PPO preset's)"),
     set_: list[str] = typer.Option([], "--set", help="config override key=value (env_kwargs.name=value too)"),
     small: bool = typer.Option(False, "--small", help="tiny budget (3 iterations x 256 steps) for smoke tests"),
     jobs: Optional[int] = typer.Option(None, help="runs at a time (default: number of CPU cores)"),
@@ -239,13 +263,16 @@ def sweep(
     trust_config: bool = typer.Option(False, "--trust-config", help="let a YAML preset name its own vec_env_fn / "
                                       "env_id module (imports and runs that code)"),
 ):
-    """Train the Table IV grid: every weight x every seed, one PPO run each; resumable."""
-    from exocrutch.study import PAPER_SEEDS, PAPER_WEIGHTS, SweepSpec, run_sweep
+    """Train the Table IV grid: every weight x every seed, one PPO run each, then `select` on each run whose
+    preset asks for it (gait_frontal does); resumable. `exocrutch table SWEEP` then makes Table V."""
+    from exocrutch.study import SweepSpec, run_sweep
+    from exocrutch.study.sweep import default_grid
 
     if jobs is not None and jobs < 1:
         _fail("--jobs must be >= 1")
-    weight_list = list(PAPER_WEIGHTS) if weights is None else _numbers(weights, float, "weights")
-    seed_list = list(PAPER_SEEDS) if seeds is None else _numbers(seeds, int, "seeds")
+    grid_weights, grid_seeds = default_grid(Path(preset).stem if preset.endswith((".yaml", ".yml")) else preset)
+    weight_list = list(grid_weights) if weights is None else _numbers(weights, float, "weights")
+    seed_list = list(grid_seeds) if seeds is None else _numbers(seeds, int, "seeds")
     try:
         spec = SweepSpec(str(sweep_dir), weight_list, seed_list, preset, env_preset, list(set_), small, trust_config)
         man = run_sweep(spec, jobs=jobs, ray_address=ray, echo=typer.echo)
@@ -297,13 +324,13 @@ def evaluate(
 def select(
     runs: list[Path] = typer.Argument(..., help="run folder(s) with checkpoints/ and config.yaml"),
     episodes: Optional[int] = typer.Option(None, help="validation episodes per checkpoint (reset seeds 20000, "
-                                           "20001, ...) [default: the run's validation_episodes, 5 unless its preset says]"),
+                                           "20001, ...; default: the run's validation_episodes, 5 unless its preset says)"),
     seeds: Optional[str] = typer.Option(None, help="explicit validation reset seeds instead, comma-separated"),
     steps: int = typer.Option(EPISODE_STEPS, help="steps per episode"),
     gait: list[str] = typer.Option([], "--gait", help="gait criterion NAME=VALUE; repeatable"),
     rule: Optional[str] = typer.Option(None, help="tie-break among the checkpoints passing the most episodes: "
-                                       "latest or steadiest [default: the run's selection_rule, latest unless "
-                                       "its preset says]"),
+                                       "latest or steadiest (default: the run's selection_rule, latest unless "
+                                       "its preset says)"),
 ):
     """Gait verdict of every kept checkpoint on validation episodes; the best one becomes policy.pt (then
     run evaluate). Writes gait_checks.csv and selection.json (with the time to gait)."""

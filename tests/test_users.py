@@ -1,0 +1,170 @@
+"""A person from a few numbers (issue 29, docs/users.md): the subject scaled segment by segment with de Leva's
+table, read back off the compiled model as a user would measure it."""
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from exocrutch import anthropometry as A
+from exocrutch import model as M
+from exocrutch.cli import main
+
+HUMAN_RGBA = (0.85, 0.7, 0.6, 1)  # _load_human's colour: the human's geoms, not the exoskeleton's or crutches'
+#: three users across the allowed range, both sexes
+USERS = [(1.62, 55.0, "f"), (1.95, 110.0, "m"), (1.50, 45.0, "f")]
+LIMBS = ("thigh", "shank", "upper_arm", "forearm", "foot")
+
+
+def measure(model: mujoco.MjModel, cfg: M.ModelConfig) -> dict[str, float]:
+    """Stature, the right side's segment lengths [m] and the human's segment masses [kg], read off the compiled
+    model in its zero pose (legs straight, arms hanging): joint anchors, the geoms' extents, the bodies' masses
+    less the exoskeleton's and crutches' parts fused into them."""
+    d = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, d)
+    mujoco.mj_comPos(model, d)
+    anchor = lambda j: d.xanchor[model.joint(j).id]  # noqa: E731
+    human = [g for g in range(model.ngeom) if np.allclose(model.geom_rgba[g], HUMAN_RGBA)]
+
+    def extent(g, axis):  # half extent of a box along a world axis
+        return np.abs(d.geom_xmat[g].reshape(3, 3)[axis]) @ model.geom_size[g]
+
+    def boxes(body):
+        return [g for g in human if model.geom_bodyid[g] == model.body(body).id
+                and int(model.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_BOX)]
+
+    head = next(g for g in human if int(model.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_SPHERE))
+    sole = min(d.geom_xpos[model.geom(n).id][2] - model.geom_size[model.geom(n).id][0] for n in M.FOOT_SPRINGS)
+    foot, hand = boxes("foot_r"), boxes("forearm_r")[0]
+    mass = lambda b: float(model.body_mass[model.body(b).id])  # noqa: E731
+    exo, crutch = cfg.exo, cfg.crutch
+    return dict(
+        stature=d.geom_xpos[head][2] + model.geom_size[head][0] - sole,
+        thigh=np.linalg.norm(anchor("hip_r") - anchor("knee_r")),
+        shank=np.linalg.norm(anchor("knee_r") - anchor("ankle_r")),
+        upper_arm=np.linalg.norm(anchor("shoulder_r") - anchor("elbow_r")),
+        forearm=anchor("elbow_r")[2] - (d.geom_xpos[hand][2] + extent(hand, 2)),  # to the hand's top: the wrist
+        foot=max(d.geom_xpos[g][0] + extent(g, 0) for g in foot) - min(d.geom_xpos[g][0] - extent(g, 0) for g in foot),
+        hip_height=anchor("hip_r")[2] - sole, shoulder_height=anchor("shoulder_r")[2] - sole,
+        com_height=d.subtree_com[model.body("Pelvis").id][2] - sole,
+        m_thigh=mass("thigh_r") - exo.thigh_mass, m_shank=mass("shank_r") - exo.shank_mass,
+        m_foot=mass("foot_r") - exo.foot_mass, m_upper_arm=mass("upper_arm_r"),
+        m_forearm_hand=mass("forearm_r") - crutch.mass, m_trunk_head=mass("Pelvis") - exo.pelvis_mass,
+        m_human=M.total_mass(model) - exo.total_mass - 2 * crutch.mass - len(M.SPRINGS) * cfg.springs.sphere_mass)
+
+
+def user(height, mass, sex="m", **kw):
+    cfg = M.ModelConfig(height=height, mass=mass, sex=sex, **kw)
+    return cfg, M.build_model(cfg)
+
+
+def standing_loads(model) -> tuple[float, float]:
+    """Share of the weight on all springs and on the crutches, mean of the last second of 3 s quiet standing."""
+    _, rec = M.stand(model, 3.0)
+    forces = rec[-int(1.0 / model.opt.timestep):, 2:2 + len(M.SPRINGS)].mean(0)
+    weight = M.total_mass(model) * float(np.linalg.norm(model.opt.gravity))
+    return forces.sum() / weight, forces[-2:].sum() / weight
+
+
+@pytest.mark.parametrize("height,mass,sex", USERS)
+def test_user_has_the_asked_mass_stature_and_the_table_segments(height, mass, sex):
+    cfg, model = user(height, mass, sex)
+    got = measure(model, cfg)
+    assert got["m_human"] == pytest.approx(mass, rel=0.01)
+    assert got["stature"] == pytest.approx(height, rel=0.01)
+    for s in LIMBS:
+        assert got[s] == pytest.approx(A.table_length(s, height, sex), rel=0.02), s
+    for s in ("thigh", "shank", "foot", "upper_arm"):
+        assert got[f"m_{s}"] == pytest.approx(A.table_mass(s, mass, sex), rel=0.02), s
+    assert got["m_forearm_hand"] == pytest.approx(A.table_mass("forearm", mass, sex) + A.table_mass("hand", mass, sex),
+                                                  rel=0.02)
+    trunk = sum(A.table_mass(s, mass, sex) for s in ("head", "upper_trunk", "middle_trunk", "lower_trunk"))
+    assert got["m_trunk_head"] == pytest.approx(trunk, rel=0.02)
+
+
+def test_user_of_the_subjects_height_and_mass_reproduces_the_subject():
+    """Mass, stature, CoM and shoulder height within 1 %, hip height within 3 % (the table's thigh is 9 % shorter
+    and its shank 5 % longer than the Xsens-derived subject's), the standing crutch share within 3 points."""
+    base_cfg = M.ModelConfig()
+    base = M.build_model(base_cfg)
+    me = measure(base, base_cfg)
+    cfg, model = user(me["stature"], me["m_human"], "m")
+    got = measure(model, cfg)
+    for k in ("m_human", "stature", "com_height", "shoulder_height"):
+        assert got[k] == pytest.approx(me[k], rel=0.01), k
+    assert got["hip_height"] == pytest.approx(me["hip_height"], rel=0.03)
+    assert standing_loads(model)[1] == pytest.approx(standing_loads(base)[1], abs=0.03)
+
+
+def test_doubling_the_mass_doubles_every_segment_and_keeps_the_lengths():
+    (cfg1, m1), (cfg2, m2) = user(1.70, 45.0), user(1.70, 90.0)
+    a, b = measure(m1, cfg1), measure(m2, cfg2)
+    for k in a:
+        if k.startswith("m_"):
+            assert b[k] == pytest.approx(2 * a[k], rel=1e-4), k
+        elif k != "com_height":  # the same body; the exoskeleton's fixed mass moves the whole CoM
+            assert b[k] == pytest.approx(a[k], rel=1e-6), k
+
+
+def test_segment_lengths_scale_with_height():
+    (cfg1, m1), (cfg2, m2) = user(1.55, 60.0, "f"), user(1.86, 60.0, "f")
+    a, b = measure(m1, cfg1), measure(m2, cfg2)
+    for k in LIMBS + ("stature",):
+        assert b[k] / a[k] == pytest.approx(1.86 / 1.55, rel=1e-3), k
+
+
+def test_springs_carry_a_heavy_users_weight_and_the_crutches_their_usual_share():
+    on_springs, on_crutches = standing_loads(user(1.90, 120.0)[1])
+    base_springs, base_crutches = standing_loads(M.build_model())
+    assert on_springs == pytest.approx(1.0, abs=0.02)
+    assert on_springs == pytest.approx(base_springs, abs=0.005)
+    assert on_crutches == pytest.approx(base_crutches, abs=0.05)
+
+
+def test_exoskeleton_follows_the_legs_and_keeps_the_device_motors():
+    cfg, model = user(1.95, 110.0)
+    base = M.build_model()
+    assert np.array_equal(model.actuator_ctrlrange, base.actuator_ctrlrange)
+    d = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, d)
+    bar = model.body("thigh_r").id  # the thigh bar ends 0.42 of the subject's 0.449 m thigh above the knee's level
+    bars = [g for g in range(model.ngeom) if model.geom_bodyid[g] == bar
+            and int(model.geom_type[g]) == int(mujoco.mjtGeom.mjGEOM_CAPSULE)]
+    length = max(2 * model.geom_size[g][1] for g in bars)
+    assert length == pytest.approx((0.42 - 0.03) * A.table_length("thigh", 1.95, "m") / 0.44898, rel=0.01)
+
+
+@pytest.mark.parametrize("kw,word", [(dict(height=0.9, mass=55.0), "height=0.9"),
+                                     (dict(height=1.7, mass=400.0), "mass=400"),
+                                     (dict(height=math.nan, mass=60.0), "height=nan"),
+                                     (dict(height=1.7, mass=60.0, sex="x"), "sex='x'"),
+                                     (dict(height=1.5, mass=140.0), "BMI"),
+                                     (dict(height=1.7), "needs both")])
+def test_bad_user_is_a_model_error_naming_it(kw, word):
+    with pytest.raises(M.ModelError, match=word.replace("(", r"\(")):
+        M.ModelConfig(**kw)
+
+
+@pytest.mark.parametrize("args,word", [(["--height", "0.9", "--mass", "55"], "height=0.9"),
+                                       (["--height", "1.7", "--mass", "400"], "mass=400"),
+                                       (["--height", "nan", "--mass", "60"], "height=nan"),
+                                       (["--height", "1.7", "--mass", "60", "--sex", "x"], "sex='x'")])
+def test_cli_refuses_a_bad_user_in_one_line(args, word, capsys, tmp_path):
+    out = tmp_path / "m.xml"
+    with pytest.raises(SystemExit) as e:
+        main(["model", *args, "--stand-seconds", "0", "--out", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert e.value.code == 2 and err.startswith("error:") and word in err and "\n" not in err
+    assert not out.exists()
+
+
+def test_cli_builds_a_user(capsys, tmp_path):
+    out = tmp_path / "m.xml"
+    with pytest.raises(SystemExit) as e:
+        main(["model", "--height", "1.62", "--mass", "55", "--sex", "f", "--stand-seconds", "1", "--out", str(out)])
+    text = capsys.readouterr().out
+    assert e.value.code == 0 and "user: 1.620 m, 55.0 kg, sex f" in text
+    model = M.load_compiled(out)
+    human = M.total_mass(model) - M.ExoConfig().total_mass - 2 * M.CrutchConfig().mass - 10 * 0.02
+    assert human == pytest.approx(55.0, rel=0.01)
