@@ -6,7 +6,9 @@ reports, and re-weights them with the paper's scales; the walk term (eq. 6) is r
 forward speed with the paper's c_walk = 5e5 and with the gait preset's c_walk = 100. The terms beyond the paper
 count zero. Prints one Markdown table per run.
 
-    .venv/bin/python results/paper_budget/paper_reward_of_gait.py [RUN ...] [--episodes N]
+    .venv/bin/python experiments/paper_reward_of_gait.py [RUN ...] [--episodes N]
+
+Its output for results/paper_budget: results/paper_budget/paper_reward_of_gait.md (COMMANDS.md there).
 
 Default runs: results/gait/runs/w40000-s0 (v10 gait preset, walks) and results/gait/runs/w0-s0. Note: a gait-preset
 policy acts through PD servos, so its normalised action (hence the action cost) is a joint target, not a torque.

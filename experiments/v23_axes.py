@@ -12,9 +12,10 @@ holds the inversion at its standing value and the policy observes that link inst
   turned up by ``HIP_TILT`` rad (default 0.35) about the pelvis' y: horizontal in the reference pose.
 
 With both, the reference's feet keep their yaw exactly (0.00 deg over stance; the URDF's axes: 0.65 deg, and the
-two feet's yaw differs by up to 0.89 deg over a double support): `python results/trials/v23/axes.py --check`.
+two feet's yaw differs by up to 0.89 deg over a double support): `python experiments/v23_axes.py --check`.
 
-    python results/trials/v23/axes.py train --preset gait ... (any exocrutch command)
+    python experiments/v23_axes.py train --preset gait ... (any exocrutch command; experiments/queue.sh v23)
+    python experiments/v23_axes.py --help        (this text; `... train --help`: the command's own)
 """
 import os
 import sys
@@ -52,7 +53,7 @@ def check() -> None:
 
     import exocrutch  # noqa: F401
     from exocrutch.envs.reference import SUPPORTS, in_stance, pose
-    env = gym.make("ExoCrutch-v0", preset="gait_frontal")
+    env = gym.make("ExoCrutch-v0", preset="gait_frontal", frontal_axes="urdf")  # v23: the wrapper, not the option
     sim = env.unwrapped.sim
     d = mujoco.MjData(sim.model)
     yaw = []
@@ -68,7 +69,9 @@ def check() -> None:
 
 
 if __name__ == "__main__":
-    if sys.argv[1:] == ["--check"]:
+    if sys.argv[1:] in (["-h"], ["--help"]):
+        print(__doc__)
+    elif sys.argv[1:] == ["--check"]:
         check()
     else:
         from exocrutch.cli import main
