@@ -15,7 +15,7 @@ from exocrutch.study import gaitanalysis as G
 
 DT = 0.01
 BW = 800.0
-STUDY = Path(__file__).resolve().parents[1] / "results" / "study"
+STUDY = Path(__file__).resolve().parent / "data" / "tuned_study"  # the tuned study's nine policies (results/study until f39e318)
 
 # a four-point gait: stride period 2 s; each support swings 0.4 s before it touches down, in the order right
 # crutch, left foot, left crutch, right foot (0.5 s apart), so three supports always carry the body
