@@ -168,3 +168,37 @@ def test_cli_builds_a_user(capsys, tmp_path):
     model = M.load_compiled(out)
     human = M.total_mass(model) - M.ExoConfig().total_mass - 2 * M.CrutchConfig().mass - 10 * 0.02
     assert human == pytest.approx(55.0, rel=0.01)
+
+
+def test_env_builds_the_users_model_and_solves_its_reference_gait_with_stance_supports_on_the_floor():
+    from exocrutch.envs import EnvConfig
+    from exocrutch.envs.core import compiled_model, reference_gait
+    from exocrutch.envs.reference import SUPPORTS, in_stance, pose
+
+    cfg = EnvConfig.from_preset("gait", user_height=1.55, user_mass=70.0, user_sex="f")
+    model, ref = compiled_model(cfg), reference_gait(cfg)
+    base = EnvConfig.from_preset("gait")
+    assert M.total_mass(model) != pytest.approx(M.total_mass(compiled_model(base)), abs=1.0)
+    assert compiled_model(EnvConfig.from_preset("gait", user_height=1.55, user_mass=70.0, user_sex="f")) is model
+    assert reference_gait(EnvConfig.from_preset("gait", user_height=1.55, user_mass=70.0, user_sex="m")) is not ref
+    d = mujoco.MjData(model)
+    for phase in np.linspace(0, 1, 16, endpoint=False):
+        pose(model, d, ref, phase)
+        bottoms = {s: min(d.geom_xpos[model.geom(n).id][2] - model.geom_size[model.geom(n).id][0]
+                          for n in M.SPRINGS if n.startswith(s)) for s in SUPPORTS}
+        for s, on in zip(SUPPORTS, in_stance(np.array([phase]))[0]):
+            if on:
+                assert abs(bottoms[s]) < 3e-3, (phase, s, bottoms[s])
+            else:
+                assert bottoms[s] > -1e-3, (phase, s)
+
+
+@pytest.mark.parametrize("kw,word", [(dict(user_height=0.9, user_mass=50.0), "user_height=0.9"),
+                                     (dict(user_height=1.7, user_mass=400.0), "user_mass=400"),
+                                     (dict(user_height=1.7, user_mass=60.0, user_sex="x"), "user_sex='x'"),
+                                     (dict(user_mass=60.0), "needs both")])
+def test_env_refuses_a_bad_user(kw, word):
+    from exocrutch.envs import EnvConfig, EnvConfigError
+
+    with pytest.raises(EnvConfigError, match=word):
+        EnvConfig.from_preset("gait", **kw)

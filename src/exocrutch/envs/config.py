@@ -6,6 +6,7 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
+from exocrutch.anthropometry import UserError, check_user
 from exocrutch.model import FRONTAL_AXES, PoseConfig
 
 
@@ -148,6 +149,11 @@ class EnvConfig:
     #: ``w_<term>=`` keyword of ``from_preset`` / ``gym.make`` sets ``scales[<term>]``.
     scales: dict = field(default_factory=lambda: dict(PAPER_SCALES))
     preset: str = field(default="paper", compare=False)
+    # --- the user (docs/users.md): the subject scaled segment by segment to this stature [m], body mass [kg] and
+    # sex ("m" | "f"; None: "m") with de Leva's table (``ModelConfig.height/mass/sex``); None: the subject
+    user_height: float | None = None
+    user_mass: float | None = None
+    user_sex: str | None = None
 
     NONNEGATIVE = ("frame_skip", "arm_pd_stiffness", "arm_pd_damping", "pd_leg_stiffness", "pd_leg_damping",
                    "pd_arm_stiffness", "pd_arm_damping", "pd_action_scale", "pd_frontal_action_scale",
@@ -207,6 +213,21 @@ class EnvConfig:
         if self.crutch_force_exponent not in (1, 2):
             raise EnvConfigError(f"crutch_force_exponent={self.crutch_force_exponent!r} is not 1 or 2")
         object.__setattr__(self, "healthy_z_range", (float(lo), float(hi)))
+        self._check_user()
+
+    def _check_user(self) -> None:
+        """The user's height, mass and sex: both numbers or neither, in ``anthropometry``'s ranges."""
+        if self.user_height is None and self.user_mass is None and self.user_sex is None:
+            return
+        if self.xml_file is not None:
+            raise EnvConfigError("user_height/user_mass/user_sex scale the subject URDF: not with xml_file")
+        if self.user_height is None or self.user_mass is None:
+            raise EnvConfigError(f"user_height={self.user_height!r}, user_mass={self.user_mass!r}: a user needs both "
+                                 "(or neither)")
+        try:
+            check_user(self.user_height, self.user_mass, "m" if self.user_sex is None else self.user_sex)
+        except UserError as e:
+            raise EnvConfigError(f"user_{e}") from None
 
     @classmethod
     def from_preset(cls, preset: str = "paper", **overrides) -> "EnvConfig":

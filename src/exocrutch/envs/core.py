@@ -24,21 +24,43 @@ from exocrutch.model import (FRONTAL_JOINTS, JOINTS, SPRINGS, Indices, ModelConf
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
 
-@functools.lru_cache(maxsize=8)
+#: models and reference gaits kept per process: room for a population's users (``exocrutch.population``)
+CACHE_SIZE = 32
+
+
+def _user(cfg: EnvConfig) -> tuple:
+    """The cache key of ``cfg``'s user: (height, mass, sex), all None for the subject."""
+    return cfg.user_height, cfg.user_mass, cfg.user_sex
+
+
+@functools.lru_cache(maxsize=CACHE_SIZE)
 def _compiled(urdf: str | None, xml_file: str | None, crutch_tip_lateral: float | None = None,
-              frontal_plane: bool = False, frontal_axes: str = "urdf") -> mujoco.MjModel:
+              frontal_plane: bool = False, frontal_axes: str = "urdf", user: tuple = (None, None, None)) -> mujoco.MjModel:
     if xml_file is not None:
         return load_compiled(xml_file)
-    cfg = ModelConfig(frontal_plane=frontal_plane, frontal_axes=frontal_axes)
+    return build_model(_model_config(urdf, crutch_tip_lateral, frontal_plane, frontal_axes, user))
+
+
+def _model_config(urdf: str | None, crutch_tip_lateral: float | None, frontal_plane: bool,
+                  frontal_axes: str, user: tuple = (None, None, None)) -> ModelConfig:
+    height, mass, sex = user
+    cfg = ModelConfig(frontal_plane=frontal_plane, frontal_axes=frontal_axes, height=height, mass=mass, sex=sex)
     cfg = cfg if urdf is None else cfg.replace(urdf=urdf)
     if crutch_tip_lateral is not None:  # the crutch tips placed wider: the fit follows
         cfg = cfg.replace(crutch=dataclasses.replace(cfg.crutch, tip_lateral=crutch_tip_lateral))
-    return build_model(cfg)
+    return cfg
+
+
+def model_config(cfg: EnvConfig) -> ModelConfig | None:
+    """The ``ModelConfig`` that builds ``cfg``'s model, or None for a compiled ``xml_file``."""
+    if cfg.xml_file is not None:
+        return None
+    return _model_config(cfg.urdf, cfg.crutch_tip_lateral, cfg.frontal_plane, cfg.frontal_axes, _user(cfg))
 
 
 def compiled_model(cfg: EnvConfig) -> mujoco.MjModel:
     """The (cached, shared: copy before editing) compiled model of ``cfg``."""
-    return _compiled(cfg.urdf, cfg.xml_file, cfg.crutch_tip_lateral, cfg.frontal_plane, cfg.frontal_axes)
+    return _compiled(cfg.urdf, cfg.xml_file, cfg.crutch_tip_lateral, cfg.frontal_plane, cfg.frontal_axes, _user(cfg))
 
 
 #: the EnvConfig fields the reference gait depends on (besides the model)
@@ -46,12 +68,12 @@ REFERENCE_FIELDS = ("reference", "step_length", "desired_velocity", "foot_lift",
                     "crutch_shift", "foot_shift", "crutch_rise", "lateral_sway")
 
 
-@functools.lru_cache(maxsize=8)
+@functools.lru_cache(maxsize=CACHE_SIZE)
 def _reference(urdf: str | None, xml_file: str | None, crutch_tip_lateral: float | None, frontal_plane: bool,
-               frontal_axes: str, plan: tuple):
+               frontal_axes: str, plan: tuple, user: tuple = (None, None, None)):
     cfg = EnvConfig(urdf=urdf, xml_file=xml_file, crutch_tip_lateral=crutch_tip_lateral,
                     frontal_plane=frontal_plane, frontal_axes=frontal_axes, action_mode="pd",
-                    **dict(zip(REFERENCE_FIELDS, plan)))
+                    user_height=user[0], user_mass=user[1], user_sex=user[2], **dict(zip(REFERENCE_FIELDS, plan)))
     return build_reference(compiled_model(cfg), cfg)
 
 
@@ -60,7 +82,7 @@ def reference_gait(cfg: EnvConfig):
     if cfg.reference is None:
         return None
     return _reference(cfg.urdf, cfg.xml_file, cfg.crutch_tip_lateral, cfg.frontal_plane, cfg.frontal_axes,
-                      tuple(getattr(cfg, f) for f in REFERENCE_FIELDS))
+                      tuple(getattr(cfg, f) for f in REFERENCE_FIELDS), _user(cfg))
 
 
 def load_model(cfg: EnvConfig) -> mujoco.MjModel:
@@ -157,7 +179,8 @@ class Sim:
         self._rollout = mj_rollout.Rollout(nthread=self.num_threads if self.num_threads > 1 else 0)
         self._datas = [mujoco.MjData(m) for _ in range(self.num_threads)]
         self._scratch = mujoco.MjData(m)  # derived quantities (CoM inertia/velocity) are computed here
-        self._models = [m] * self.n
+        self._models = [m] * self.n  # per copy: a perturbed copy gets its own model (set_copy_model)
+        self.xfrc = None  # (N, nbody, 6) external forces on the bodies during the next step, or None (none)
         self.state = np.zeros((self.n, self.nstate))
         self._ctrl = np.zeros((self.n, cfg.frame_skip, m.nu))
         self._out = np.zeros((self.n, cfg.frame_skip, self.nstate))
@@ -178,7 +201,8 @@ class Sim:
             self._ref_cols = np.array([self.joints.index(m.actuator(int(a)).name) for a in self.actuated])
         self.has_clock = self.ref is not None and cfg.gait_clock
         self.obs_dim = sum(size for _, size, _ in observation_layout(self.n_act, self.has_clock, self.joints))
-        self.body_weight = total_mass(m) * float(np.linalg.norm(m.opt.gravity))
+        self.body_weight = total_mass(m) * float(np.linalg.norm(m.opt.gravity))  # the nominal model's
+        self.body_weights = np.full(self.n, self.body_weight)  # each copy's (its own model's): % BW, thresholds
         # state layout: [time, qpos, qvel, act, ...]
         self.q0, self.v0 = 1, 1 + m.nq
         key = m.key("stand").id
@@ -244,9 +268,17 @@ class Sim:
         self._ctrl[:] = 0.0
         self._ctrl[:, :, self.actuated] = ctrl[:, None, :]
         t0 = self.state[:, 0].copy()
-        self._rollout.rollout(self._models, self._datas, self.state, self._ctrl, nstep=self.cfg.frame_skip,
-                              skip_checks=True, initial_warmstart=self._warm, state=self._out,
-                              sensordata=self._sens)
+        if self.xfrc is None:
+            self._rollout.rollout(self._models, self._datas, self.state, self._ctrl, nstep=self.cfg.frame_skip,
+                                  skip_checks=True, initial_warmstart=self._warm, state=self._out,
+                                  sensordata=self._sens)
+        else:  # external forces (a push): they ride in the control vector after the motors' controls
+            control = np.concatenate([self._ctrl, np.broadcast_to(
+                self.xfrc.reshape(self.n, 1, -1), (self.n, self.cfg.frame_skip, self.xfrc[0].size))], axis=2)
+            spec = int(mujoco.mjtState.mjSTATE_CTRL) | int(mujoco.mjtState.mjSTATE_XFRC_APPLIED)
+            self._rollout.rollout(self._models, self._datas, self.state, control, control_spec=spec,
+                                  nstep=self.cfg.frame_skip, initial_warmstart=self._warm, state=self._out,
+                                  sensordata=self._sens)
         self.state[:] = self._out[:, -1]
         if self.ref is not None:
             self.phase = (self.phase + self.dt / self.ref.period) % 1.0
@@ -261,9 +293,20 @@ class Sim:
         self._compute_derived(ok)
         return unstable
 
+    def set_copy_model(self, i: int, model: mujoco.MjModel) -> None:
+        """Simulate copy ``i`` with ``model`` (an edited copy of ``self.model``, same sizes; ``mj_setConst`` already
+        called after mass edits) from the next step; its body weight follows the model's mass and gravity."""
+        self._models[i] = model
+        self.body_weights[i] = total_mass(model) * float(np.linalg.norm(model.opt.gravity))
+
+    def model_of(self, i: int) -> mujoco.MjModel:
+        """Copy ``i``'s model."""
+        return self._models[i]
+
     def _compute_derived(self, which: np.ndarray) -> None:
-        m, d = self.model, self._scratch
+        d = self._scratch
         for i in which:
+            m = self._models[i]
             mujoco.mj_setState(m, d, self.state[i], STATE_SPEC)
             mujoco.mj_kinematics(m, d)
             mujoco.mj_comPos(m, d)
@@ -303,10 +346,10 @@ class Sim:
         q_ref = self.ref.joints_at(self.phase)
         error = np.mean((qp[:, self.idx.joint_qpos] - q_ref) ** 2, axis=1)
         places = np.sum((self.support_places - self.ref.points_at(self.phase)) ** 2, axis=2).mean(axis=1)
-        threshold = self.cfg.support_load_bw * self.body_weight
+        threshold = self.cfg.support_load_bw * self.body_weights[:, None]
         loads = np.stack([forces[:, 0:4].sum(1), forces[:, 4:8].sum(1), forces[:, 8], forces[:, 9]], axis=1)
         stance = in_stance(self.phase)  # planted: above the stance threshold; in swing: below the unloaded one
-        planted = loads > self.cfg.support_stance_bw * self.body_weight
+        planted = loads > self.cfg.support_stance_bw * self.body_weights[:, None]
         on_schedule = np.where(stance, planted, loads <= threshold)  # (N, 4) in SUPPORTS order: feet first
         # floor speed of the foot spheres that are pressed down (legged_gym's feet slip)
         pressed = forces[:, :8] > threshold
@@ -350,7 +393,7 @@ class Sim:
             "foot_force_l": np.maximum(forces[:, 4:8], 0.0).sum(1),
         }
         quantities["crutch_load_bw"] = (100.0 * (quantities["crutch_force_r"] + quantities["crutch_force_l"])
-                                        / self.body_weight)
+                                        / self.body_weights)
         quantities.update(self._gait_quantities(qp, np.maximum(forces, 0.0)))
         return quantities
 
