@@ -1,0 +1,296 @@
+"""The perturbation engine: every way the world can differ from the one a policy was trained in, in one place.
+
+A :class:`Perturbation` describes one copy's world; its identity values (factors 1, zeros, ``None``) are the
+nominal world. Two kinds of change:
+
+* **model edits**, made once at reset on the copy's own ``MjModel`` (:func:`perturbed_model`, applied to copy i of
+  a :class:`~exocrutch.envs.core.Sim` by :meth:`Perturber.reset`): the person's mass and inertia
+  (``person_mass``: the human segments only, the exoskeleton's and crutches' parts unchanged), every body's
+  (``body_mass``), the sliding friction of the floor, feet and crutch tips (``friction``), a slope
+  (``slope_deg``: gravity tilted, see :func:`tilt_gravity`) and the motors' strength (``motor_strength``).
+  ``mujoco.mj_setConst`` follows every edit, and the copy's body weight (% BW, the rewards' and the gait analysis'
+  load thresholds) follows its model (``Sim.set_copy_model``).
+* **per-step hooks** (:class:`Perturber`): velocity kicks of the whole body (``kicks``), force pulses on the
+  pelvis (``pushes``), control latency (``latency_steps``) and sensor noise (``noise_level`` × :data:`NOISE_SCALES`).
+
+A zero perturbation leaves every array of an episode bit for bit as without the engine (tests/test_stress.py).
+The stress suite (``exocrutch.study.stress``) draws its conditions from here; training randomisation can reuse
+:meth:`Perturber.reset` with a Perturbation drawn per episode.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from exocrutch.envs.core import Sim, model_config, observation_layout
+from exocrutch.model import SPRINGS, build_spec, copy_model
+
+#: Sensor noise at level 1 [units of each observation slice]: half-widths of uniform noise, legged_gym's
+#: ``LeggedRobotCfg.noise.noise_scales`` (noise_level 1): joint angles 0.01 rad, joint velocities 1.5 rad/s, the
+#: trunk IMU's orientation 0.05 rad (legged_gym's projected gravity) and angular velocity 0.2 rad/s, the
+#: estimated trunk velocity 0.1 m/s. The rest of the observation (springs, CoM inertia and velocity, torques,
+#: clock) is what the simulator knows and a real device would estimate; it is left exact. docs/robustness.md.
+NOISE_SCALES = {"joint_angles": 0.01, "joint_velocities": 1.5, "root_quaternion": 0.05,
+                "root_angular_velocity": 0.2, "root_linear_velocity": 0.1}
+#: the bodies the push acts on (its centre of mass): the pelvis, where a hand or a bump meets the exoskeleton
+PUSH_BODY = "Pelvis"
+
+
+class PerturbationError(ValueError):
+    """A perturbation that cannot be applied (one-line message)."""
+
+
+@dataclass(frozen=True)
+class Kick:
+    """The whole body's velocity changed by (vx, vy) [m/s, world frame] before control step ``step``."""
+
+    step: int
+    vx: float
+    vy: float
+
+
+@dataclass(frozen=True)
+class Push:
+    """A horizontal force (fx, fy) [N] on the pelvis' centre of mass during control steps
+    ``step … step + steps − 1``; its impulse is ``F · steps · dt`` [N·s]."""
+
+    step: int
+    steps: int
+    fx: float
+    fy: float
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    """One copy's world. Defaults: the nominal world."""
+
+    person_mass: float = 1.0  # × the human segments' mass and inertia (exoskeleton and crutches unchanged)
+    body_mass: float = 1.0  # × every body's mass and inertia
+    friction: float | None = None  # sliding friction of the floor, foot spheres and crutch tips; None: the model's
+    slope_deg: float = 0.0  # floor slope along the walking direction, positive uphill [deg]
+    motor_strength: float = 1.0  # × the torque every motor delivers (its gear)
+    latency_steps: int = 0  # control steps (10 ms each) between the policy's action and the motors
+    noise_level: float = 0.0  # × NOISE_SCALES on the observation
+    kicks: tuple[Kick, ...] = ()
+    pushes: tuple[Push, ...] = ()
+
+    def __post_init__(self):
+        for name in ("person_mass", "body_mass", "motor_strength"):
+            if not getattr(self, name) > 0:
+                raise PerturbationError(f"{name}={getattr(self, name)!r} must be > 0")
+        if self.friction is not None and not self.friction > 0:
+            raise PerturbationError(f"friction={self.friction!r} must be > 0 (or None: the model's)")
+        if not -45.0 < self.slope_deg < 45.0:
+            raise PerturbationError(f"slope_deg={self.slope_deg!r} must be within (-45, 45)")
+        if int(self.latency_steps) != self.latency_steps or self.latency_steps < 0:
+            raise PerturbationError(f"latency_steps={self.latency_steps!r} must be an integer >= 0")
+        if not self.noise_level >= 0:
+            raise PerturbationError(f"noise_level={self.noise_level!r} must be >= 0")
+
+    @property
+    def edits_model(self) -> bool:
+        """Whether the copy needs its own model (mass, friction, slope or motor strength differ)."""
+        return (self.person_mass != 1.0 or self.body_mass != 1.0 or self.friction is not None
+                or self.slope_deg != 0.0 or self.motor_strength != 1.0)
+
+
+# =============================================================================================
+# model edits
+# =============================================================================================
+def _second_moment(mass: float, com: np.ndarray, inertia: np.ndarray) -> np.ndarray:
+    """The inertia tensor about the frame origin of a mass with centre ``com`` and tensor ``inertia`` about it
+    (parallel axes)."""
+    return inertia + mass * (com @ com * np.eye(3) - np.outer(com, com))
+
+
+def _body_tensor(m: mujoco.MjModel, b: int) -> np.ndarray:
+    """Body ``b``'s inertia tensor about its centre of mass, in the body frame."""
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, m.body_iquat[b])
+    rot = rot.reshape(3, 3)
+    return rot @ np.diag(m.body_inertia[b]) @ rot.T
+
+
+@functools.lru_cache(maxsize=8)
+def _device_parts(mcfg) -> dict[str, tuple[float, np.ndarray, np.ndarray]]:
+    """The exoskeleton's and crutches' rigid parts that the compiler fuses into the human's moving bodies: per
+    moving body name, (mass, first moment, second moment about the body origin), in the body frame. Read from
+    the model compiled without fusing (``fusestatic`` off), where each part is its own body."""
+    spec = build_spec(mcfg)
+    spec.compiler.fusestatic = False
+    m = spec.compile()
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    parts: dict[str, list] = {}
+    for b in range(1, m.nbody):
+        name = m.body(b).name
+        if not (name.startswith("exo_") or name.endswith("_frame")):
+            continue
+        anc = int(m.body_parentid[b])
+        while m.body_jntnum[anc] == 0 and anc != 0:  # the moving body it is fused into
+            anc = int(m.body_parentid[anc])
+        r_anc = d.xmat[anc].reshape(3, 3)
+        com = r_anc.T @ (d.xipos[b] - d.xpos[anc])
+        r = r_anc.T @ d.ximat[b].reshape(3, 3)
+        mass = float(m.body_mass[b])
+        inertia = r @ np.diag(m.body_inertia[b]) @ r.T
+        parts.setdefault(m.body(anc).name, []).append((mass, mass * com, _second_moment(mass, com, inertia)))
+    return {k: (sum(p[0] for p in v), sum(p[1] for p in v), sum(p[2] for p in v)) for k, v in parts.items()}
+
+
+def device_parts(sim: Sim) -> dict[str, tuple[float, np.ndarray, np.ndarray]]:
+    mcfg = model_config(sim.cfg)
+    if mcfg is None:
+        raise PerturbationError("person_mass needs a model built from a URDF (xml_file models do not say which "
+                                "mass is the exoskeleton's)")
+    return _device_parts(mcfg)
+
+
+def scale_person(m: mujoco.MjModel, parts: dict, factor: float) -> None:
+    """Scale the human share of every moving body's mass and inertia by ``factor``, the exoskeleton's and
+    crutches' parts (``parts``, :func:`device_parts`) and the contact springs' bodies unchanged; the body's centre
+    of mass and principal axes follow."""
+    for b in range(1, m.nbody):
+        name = m.body(b).name
+        if name in SPRINGS:
+            continue
+        mass, com = float(m.body_mass[b]), m.body_ipos[b].copy()
+        p_mass, p_first, p_second = parts.get(name, (0.0, np.zeros(3), np.zeros((3, 3))))
+        h_mass, h_first = mass - p_mass, mass * com - p_first
+        h_second = _second_moment(mass, com, _body_tensor(m, b)) - p_second
+        new_mass = factor * h_mass + p_mass
+        new_com = (factor * h_first + p_first) / new_mass
+        tensor = factor * h_second + p_second - (_second_moment(new_mass, new_com, np.zeros((3, 3))))
+        values, axes = np.linalg.eigh(tensor)
+        if np.linalg.det(axes) < 0:
+            axes[:, 0] *= -1.0
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, axes.ravel())
+        m.body_mass[b], m.body_ipos[b], m.body_inertia[b], m.body_iquat[b] = new_mass, new_com, values, quat
+
+
+def tilt_gravity(m: mujoco.MjModel, slope_deg: float) -> None:
+    """A floor sloping up by ``slope_deg`` along +x (the walking direction), as gravity tilted by that angle in the
+    x–z plane: g = |g| (−sin θ, 0, −cos θ). Exact for an infinite plane and needs no rebuild: the floor, the
+    contact normals, the height band and the reference gait stay in the floor's frame."""
+    g = float(np.linalg.norm(m.opt.gravity))
+    theta = np.radians(slope_deg)
+    m.opt.gravity[:] = [-g * np.sin(theta), 0.0, -g * np.cos(theta)]
+
+
+def set_friction(m: mujoco.MjModel, friction: float) -> None:
+    """The sliding friction of the floor and of every contact sphere (feet, crutch tips). MuJoCo takes the larger
+    of two geoms' friction, so both sides are set."""
+    floor = m.geom("floor").id
+    spheres = [m.geom(i).id for i in range(m.ngeom) if int(m.geom_contype[i]) != 0]
+    m.geom_friction[[floor, *spheres], 0] = friction
+
+
+def perturbed_model(sim: Sim, p: Perturbation) -> mujoco.MjModel:
+    """A copy of ``sim.model`` with ``p``'s model edits, its constants recomputed (``mj_setConst``)."""
+    m = copy_model(sim.model)
+    if p.person_mass != 1.0:
+        scale_person(m, device_parts(sim), p.person_mass)
+    if p.body_mass != 1.0:
+        m.body_mass[:] *= p.body_mass
+        m.body_inertia[:] *= p.body_mass
+    if p.friction is not None:
+        set_friction(m, p.friction)
+    if p.slope_deg != 0.0:
+        tilt_gravity(m, p.slope_deg)
+    if p.motor_strength != 1.0:
+        m.actuator_gear[:, 0] *= p.motor_strength
+    mujoco.mj_setConst(m, mujoco.MjData(m))
+    return m
+
+
+# =============================================================================================
+# per-step hooks
+# =============================================================================================
+class Perturber:
+    """Applies one :class:`Perturbation` per copy of a :class:`Sim`. Per control step, in this order::
+
+        a = perturber.action(policy.act(perturber.observe(obs)))   # noise, then latency
+        perturber.before_step()                                    # kicks and pushes due now
+        sim.step(a); perturber.after_step()
+    """
+
+    def __init__(self, sim: Sim):
+        self.sim = sim
+        n = sim.n
+        self.perturbations = [Perturbation()] * n
+        self.t = np.zeros(n, dtype=np.int64)  # control steps since the copy's reset
+        self._rngs: list[np.random.Generator | None] = [None] * n
+        self._history = np.zeros((n, 1, sim.n_act))  # the last actions, newest first (latency)
+        self._pelvis = sim.model.body(PUSH_BODY).id
+        starts = np.cumsum([0] + [size for _, size, _ in observation_layout(sim.n_act, sim.has_clock, sim.joints)])
+        names = [name for name, _, _ in observation_layout(sim.n_act, sim.has_clock, sim.joints)]
+        self._slices = {k: slice(starts[names.index(k)], starts[names.index(k) + 1]) for k in NOISE_SCALES}
+
+    def reset(self, i: int, p: Perturbation, rng: np.random.Generator | None = None) -> None:
+        """Copy ``i`` runs in world ``p`` from now (call after ``sim.reset_state(i, ...)``); ``rng`` draws its
+        sensor noise (needed when ``p.noise_level`` > 0)."""
+        if p.noise_level > 0 and rng is None:
+            raise PerturbationError("sensor noise needs a random generator")
+        self.perturbations[i] = p
+        self.t[i] = 0
+        self._rngs[i] = rng
+        self.sim.set_copy_model(i, perturbed_model(self.sim, p) if p.edits_model else self.sim.model)
+        need = max(q.latency_steps for q in self.perturbations) + 1
+        if need > self._history.shape[1]:
+            self._history = np.concatenate(
+                [self._history, np.zeros((self.sim.n, need - self._history.shape[1], self.sim.n_act))], axis=1)
+        self._history[i] = 0.0  # before its first command a motor holds the reference (zero residual)
+        self.sim._compute_derived(np.array([i]))  # the CoM inertia of the copy's own model
+        self.sim.com_before[i] = self.sim.com[i]
+
+    def observe(self, obs: np.ndarray) -> np.ndarray:
+        """The observation as the sensors report it: uniform noise of ``noise_level × NOISE_SCALES``."""
+        noisy = [i for i, p in enumerate(self.perturbations) if p.noise_level > 0]
+        if not noisy:
+            return obs
+        obs = obs.copy()
+        for i in noisy:
+            level, rng = self.perturbations[i].noise_level, self._rngs[i]
+            for name, scale in NOISE_SCALES.items():
+                sl = self._slices[name]
+                noise = rng.uniform(-1.0, 1.0, sl.stop - sl.start if name != "root_quaternion" else 3)
+                if name == "root_quaternion":  # a small rotation of the measured orientation
+                    q = obs[i, sl].copy()
+                    mujoco.mju_quatIntegrate(q, level * scale * noise, 1.0)
+                    obs[i, sl] = q
+                else:
+                    obs[i, sl] += level * scale * noise
+        return obs
+
+    def action(self, action: np.ndarray) -> np.ndarray:
+        """The actions the motors receive this step: each copy's action of ``latency_steps`` steps ago."""
+        if self._history.shape[1] == 1:
+            return action
+        self._history[:, 1:] = self._history[:, :-1].copy()
+        self._history[:, 0] = action
+        lat = np.array([p.latency_steps for p in self.perturbations])
+        return self._history[np.arange(self.sim.n), lat]
+
+    def before_step(self) -> None:
+        """Kicks due at this step change the root's velocity; pushes due set the pelvis' external force."""
+        sim, v0 = self.sim, self.sim.v0
+        pushing = None
+        for i, p in enumerate(self.perturbations):
+            for k in p.kicks:
+                if k.step == self.t[i]:
+                    sim.state[i, v0:v0 + 2] += (k.vx, k.vy)  # the free joint's linear velocity, world frame
+            for u in p.pushes:
+                if u.step <= self.t[i] < u.step + u.steps:
+                    if pushing is None:
+                        pushing = np.zeros((sim.n, sim.model.nbody, 6))
+                    pushing[i, self._pelvis, :2] += (u.fx, u.fy)
+        sim.xfrc = pushing
+
+    def after_step(self) -> None:
+        self.t += 1
+        self.sim.xfrc = None

@@ -1,0 +1,134 @@
+"""The perturbation engine and the stress suite: known answers (envs/perturb.py, study/stress.py)."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from exocrutch.envs.config import EnvConfig
+from exocrutch.envs.core import Sim, load_model
+from exocrutch.envs.perturb import Kick, Perturbation, Perturber, device_parts, perturbed_model, set_friction, \
+    tilt_gravity
+from exocrutch.model import SPRINGS, Indices, spring_forces, total_mass
+from exocrutch.study.stress import RECORDED, run_batch
+
+
+class Zero:
+    """A policy that sends zero actions: with PD motors it holds the standing pose (or the reference gait)."""
+
+    def __init__(self, n_act):
+        self.n_act = n_act
+
+    def act(self, obs, deterministic=True):
+        return np.zeros((len(obs), self.n_act))
+
+
+def _statue(cfg: EnvConfig, mass_factor: float = 1.0) -> tuple[mujoco.MjModel, mujoco.MjData]:
+    """The standing pose frozen: every hinge a stiff, damped spring about the keyframe (integrated implicitly)."""
+    sim = Sim(cfg)
+    m = perturbed_model(sim, Perturbation(person_mass=mass_factor)) if mass_factor != 1.0 else load_model(cfg)
+    key = m.key("stand").id
+    hinges = [j for j in range(m.njnt) if int(m.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_HINGE)]
+    m.jnt_stiffness[hinges] = 5000.0
+    m.dof_damping[m.jnt_dofadr[hinges]] = 300.0
+    m.qpos_spring[:] = m.key_qpos[key]
+    m.actuator_gainprm[:] = 0.0
+    m.actuator_biasprm[:] = 0.0
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, key)
+    return m, d
+
+
+def _settle(m, d, seconds):
+    for _ in range(int(seconds / m.opt.timestep)):
+        mujoco.mj_step(m, d)
+
+
+def test_zero_kick_is_the_nominal_episode_bit_for_bit():
+    cfg = EnvConfig.from_preset("gait_frontal")
+    policy = Zero(Sim(cfg).n_act)
+    seeds = [30_000, 30_001]
+    _, nominal, ends0, _, _ = run_batch(policy, cfg, [Perturbation()] * 2, seeds, 60)
+    zero = Perturbation(kicks=(Kick(20, 0.0, 0.0),), latency_steps=0, noise_level=0.0)
+    _, kicked, ends1, _, _ = run_batch(policy, cfg, [zero] * 2, seeds, 60)
+    assert np.array_equal(ends0, ends1)
+    for key in RECORDED + ("torque", "contact_load", "joint_angle"):
+        assert np.array_equal(nominal[key], kicked[key]), key
+    # and a real kick does change the episode
+    _, moved, _, _, _ = run_batch(policy, cfg, [Perturbation(kicks=(Kick(20, 0.0, 0.2),))] * 2, seeds, 60)
+    assert not np.array_equal(nominal["y_position"], moved["y_position"])
+
+
+def _kicked_standing(v: float) -> tuple[bool, float]:
+    cfg = EnvConfig.from_preset("tuned")
+    sim = Sim(cfg)
+    _, rec, ends, fell, _ = run_batch(Zero(sim.n_act), cfg, [Perturbation(kicks=(Kick(50, v, 0.0),))], [0], 300)
+    return bool(fell[0]), float(rec["x_position"][int(ends[0]) - 1, 0])
+
+
+def test_pd_held_standing_pose_survives_a_small_kick_and_falls_from_a_large_one():
+    fell, _ = _kicked_standing(0.0)
+    assert not fell
+    fell, _ = _kicked_standing(0.1)
+    assert not fell
+    fell, _ = _kicked_standing(2.0)
+    assert fell
+
+
+@pytest.mark.parametrize("ratio", [0.9, 1.1, 1.5])
+def test_statue_on_a_tilted_floor_slides_exactly_when_tan_theta_exceeds_friction(ratio):
+    """A rigid body on a plane tilted by θ with friction μ: at rest for tan θ < μ, else sliding down with
+    acceleration g (sin θ − μ cos θ) (downhill, where the crutches ahead keep the statue from toppling)."""
+    mu = 0.1
+    theta = np.arctan(ratio * mu)
+    m, d = _statue(EnvConfig.from_preset("tuned"))
+    set_friction(m, mu)
+    tilt_gravity(m, -np.degrees(theta))
+    _settle(m, d, 2.0)
+    v0 = d.qvel[0]
+    _settle(m, d, 1.0)
+    accel = d.qvel[0] - v0
+    want = 9.81 * (np.sin(theta) - mu * np.cos(theta))
+    if ratio < 1:
+        assert abs(accel) < 0.02 and abs(d.qvel[0]) < 0.03, (accel, d.qvel[0])
+    else:
+        assert accel == pytest.approx(want, rel=0.1)
+
+
+def test_person_mass_changes_the_springs_total_load_by_the_human_share():
+    cfg = EnvConfig.from_preset("tuned")
+    sim = Sim(cfg)
+    parts = device_parts(sim)
+    device = sum(p[0] for p in parts.values())
+    springs = sum(float(sim.model.body_mass[sim.model.body(s).id]) for s in SPRINGS)
+    human = total_mass(sim.model) - device - springs
+    g = float(np.linalg.norm(sim.model.opt.gravity))
+    loads = {}
+    for f in (1.0, 1.2):
+        m, d = _statue(cfg, f)
+        assert total_mass(m) == pytest.approx(total_mass(sim.model) + (f - 1.0) * human, rel=1e-9)
+        _settle(m, d, 2.0)
+        loads[f] = spring_forces(m, d, Indices.of(m)).sum()
+    assert loads[1.2] - loads[1.0] == pytest.approx(0.2 * human * g, rel=0.01)
+    assert 40.0 < human < 70.0 and device == pytest.approx(16.6, abs=0.01)  # 15.4 kg exoskeleton, 1.2 kg crutches
+
+
+@pytest.mark.parametrize("k", [1, 3])
+def test_latency_of_k_steps_delays_the_applied_action_by_exactly_k_steps(k):
+    cfg = EnvConfig.from_preset("tuned")
+    sim = Sim(cfg)
+    perturber = Perturber(sim)
+    sim.reset_state(0, np.random.default_rng(0))
+    perturber.reset(0, Perturbation(latency_steps=k))
+    actions = np.random.default_rng(1).uniform(-0.2, 0.2, (12, 1, sim.n_act))
+    applied = []
+    for a in actions:
+        sent = perturber.action(a)
+        perturber.before_step()
+        sim.step(sent)
+        perturber.after_step()
+        applied.append(sim.ctrl[0, sim.actuated].copy())
+    for t in range(len(actions)):
+        want = sim.pd_targets(actions[t - k] if t >= k else np.zeros((1, sim.n_act)))[0]
+        assert np.array_equal(applied[t], want), t
