@@ -132,3 +132,66 @@ def test_latency_of_k_steps_delays_the_applied_action_by_exactly_k_steps(k):
     for t in range(len(actions)):
         want = sim.pd_targets(actions[t - k] if t >= k else np.zeros((1, sim.n_act)))[0]
         assert np.array_equal(applied[t], want), t
+
+
+# --------------------------------------------------------------------------------------------- the suite
+def test_margins_are_the_largest_magnitude_survived_and_the_survived_range():
+    from exocrutch.study.stress import FAMILIES, margin
+
+    kick = FAMILIES["kick"]
+    assert margin({0.15: 1.0, 0.3: 1.0, 0.45: 0.6, 0.6: 1.0}, kick) == 0.3  # the first failure ends it
+    assert margin({0.15: 0.8, 0.3: 1.0}, kick) == 0.0
+    mass = FAMILIES["person_mass"]
+    assert margin({0.7: 0.0, 0.8: 1.0, 0.9: 1.0, 1.1: 1.0, 1.2: 0.8, 1.3: 1.0}, mass) == (0.8, 1.1)
+
+
+def _cli(args, capsys):
+    from exocrutch.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["stress", *args])
+    out = capsys.readouterr()
+    return e.value.code, out.out, out.err
+
+
+@pytest.mark.parametrize("args, word", [
+    (["--families", "kick,jump"], "jump"),
+    (["--magnitudes", "slope=-90"], "-90"),
+    (["--magnitudes", "person_mass=0"], "person_mass"),
+    (["--magnitudes", "kick=fast"], "kick=fast"),
+    (["--magnitudes", "wind=3"], "wind"),
+    (["--episodes", "0"], "episodes"),
+])
+def test_bad_family_names_and_magnitudes_exit_2_with_one_line(args, word, capsys, tmp_path):
+    code, out, err = _cli([str(tmp_path), *args], capsys)
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:") and word in lines[0], err
+    assert not list(tmp_path.iterdir())  # nothing written
+
+
+def test_stress_command_writes_the_runs_file(capsys, tmp_path):
+    import json
+    import shutil
+    from pathlib import Path
+
+    src = Path(__file__).parents[1] / "results" / "gait_frontal" / "runs" / "w40000-s0"
+    for name in ("config.yaml", "policy.pt"):
+        shutil.copy(src / name, tmp_path / name)
+    code, out, err = _cli([str(tmp_path), "--families", "latency", "--magnitudes", "latency=20", "--episodes", "1",
+                           "--jobs", "1", "--no-pictures"], capsys)
+    assert code == 0, err
+    res = json.loads((tmp_path / "stress.json").read_text())
+    assert [c["condition"] for c in res["conditions"]] == ["nominal@0", "latency@20"]
+    assert res["margins"]["latency"] in (0.0, 20.0) and "latency" in out
+    ep = res["episodes_detail"][0]
+    assert ep["seed"] == 30_000 and (ep["upright"] or ep["time_to_fall"] > 0)
+
+
+def test_report_gains_a_robustness_section_only_when_the_suite_has_run(tmp_path):
+    from exocrutch.study.stress_report import report_section
+
+    assert report_section(tmp_path) == []
+    (tmp_path / "stress.md").write_text("| run | kick |\n")
+    html = "\n".join(report_section(tmp_path))
+    assert "Robustness" in html and "| run | kick |" in html

@@ -519,6 +519,92 @@ def _given_value(param, args: list[str]) -> str:
     return ""
 
 
+@app.command()
+def stress(
+    target: Path = typer.Argument(..., help="a run folder (config.yaml, policy.pt) or a sweep folder (sweep.json)"),
+    families: Optional[str] = typer.Option(None, help="comma-separated perturbation families (default: all; "
+                                           "exocrutch.study.stress.FAMILIES)"),
+    magnitudes: Optional[str] = typer.Option(None, help="magnitudes instead of a family's own, e.g. "
+                                             "'kick=0.1,0.2;slope=-2,2'"),
+    episodes: int = typer.Option(5, help="episodes per condition (reset seeds SEED, SEED+1, ...)"),
+    seed: int = typer.Option(30000, help="the first reset seed (evaluation uses 10000, validation 20000)"),
+    jobs: int = typer.Option(2, help="processes (1: in this one)"),
+    weights: Optional[str] = typer.Option(None, help="a sweep's weights to stress, comma-separated (default all)"),
+    quick: bool = typer.Option(False, "--quick", help="two magnitudes per family, four kick directions"),
+    out: Optional[Path] = typer.Option(None, help="folder for stress.csv/.md and the pictures (default: the sweep)"),
+    pictures: bool = typer.Option(True, help="draw the survival, kick-polar and fall-strip pictures"),
+    from_files: bool = typer.Option(False, "--from-files", help="no simulation: the tables and pictures again "
+                                    "from the runs' stress.json"),
+):
+    """What each policy survives: kicks, pushes, another person's mass, friction, slopes, latency, sensor noise,
+    motor strength (docs/robustness.md); writes RUN/stress.json and, for a sweep, stress.csv/.md and pictures."""
+    from exocrutch.study.stress import StressError, check_families, parse_magnitudes, stress as run_stress
+
+    _at_least(episodes=(episodes, 1), jobs=(jobs, 1))
+    try:
+        names = [f.strip() for f in families.split(",") if f.strip()] if families else None
+        check_families(names or [])
+        mags = parse_magnitudes(magnitudes) if magnitudes else None
+        res = run_stress(target, names, episodes, seed, jobs, quick, mags, _numbers(weights, float, "weights"),
+                         out, pictures=pictures, simulate=not from_files)
+    except (StressError, *_study_errors()) as e:
+        _fail(str(e))
+    for run, r in res["runs"].items():
+        typer.echo(f"{Path(run).name}: {r['line']}")
+    typer.echo(f"wall time {res['wall_seconds']:.0f} s" + (f"; tables and pictures in {res['out_dir']}"
+                                                          if res["out_dir"] else ""))
+
+
+@app.command()
+def users(
+    runs: Optional[list[Path]] = typer.Argument(None, help="run folder(s) whose policy to evaluate on the users "
+                                                          "(none: list the population)"),
+    population: str = typer.Option("clinic", help="the named population (exocrutch.population.POPULATIONS)"),
+    n: int = typer.Option(20, help="users in the population"),
+    seed: int = typer.Option(0, help="the population's seed: the same seed, the same users"),
+    held_out: int = typer.Option(5, help="users kept out of training, spread over the statures"),
+    split: str = typer.Option("held_out", help="which users to evaluate: all, train or held_out"),
+    episodes: int = typer.Option(5, help="evaluation episodes per user (reset seeds 10000, 10001, ...)"),
+    steps: int = typer.Option(EPISODE_STEPS, help="steps per episode"),
+    subject: bool = typer.Option(True, help="also evaluate each run on its own subject, for reference"),
+    out: Optional[Path] = typer.Option(None, help="folder for users.csv, users.json, users.png (needed with runs)"),
+):
+    """A population of virtual users (docs/users.md); with runs, each run's policy on each user: the gait verdict,
+    speed, crutch load in % of the user's weight, falls, and a plot against height and mass."""
+    from exocrutch.population import PopulationError, population as make_population
+    from exocrutch.study.evaluate import check_run
+
+    _at_least(episodes=(episodes, 1), steps=(steps, 1))
+    try:
+        pop = make_population(population, n, seed, held_out)
+        chosen = pop.split(split)
+    except PopulationError as e:
+        _fail(str(e))
+    parts = {u.name: "held_out" if u in pop.held_out else "train" for u in pop.users}
+    if not runs:
+        for u in chosen:
+            typer.echo(f"{u.name}  {u.height:.3f} m  {u.mass:5.1f} kg  {u.sex}  BMI {u.bmi:4.1f}  {parts[u.name]}")
+        return
+    if out is None:
+        _fail("--out is needed with runs: the folder for users.csv, users.json and users.png")
+    from exocrutch.study.users import evaluate_users, write_users
+
+    try:
+        for r in runs:
+            check_run(r)
+        rows = evaluate_users(runs, chosen, parts, episodes, steps, with_subject=subject)
+    except _study_errors() as e:
+        _fail(str(e))
+    meta = {"population": population, "n": n, "seed": seed, "held_out": held_out, "split": split,
+            "episodes": episodes, "steps": steps, "runs": [str(r) for r in runs]}
+    for path in write_users(rows, out, meta):
+        typer.echo(f"wrote {path}")
+    for r in rows:
+        typer.echo(f"{r['run']} {r['user']}: crutch gait {r['crutch_gait_episodes']}/{r['episodes']}, falls "
+                   f"{r['falls']}, {r['mean_velocity']:.3f} m/s, crutch load {r['crutch_load_user_bw']:.1f} % of "
+                   f"the user's weight")
+
+
 def main(argv: Optional[list[str]] = None) -> None:
     """The console script: the typer app, with click's usage errors (unknown option, bad type, missing
     argument) as one line and exit 2 instead of a usage box."""

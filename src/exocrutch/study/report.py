@@ -189,6 +189,9 @@ def make_report(sweep_dir: str | Path, out: str | Path | None = None, evaluate_m
         parts += ["<h2>What the crutch weight costs</h2>", "<p class='note'>Each Table V metric and the share of "
                   "seeds that walk with a crutch gait, against the training weight (one dot per seed).</p>",
                   img_tag(fig["weight_tradeoff"], "weight trade-off")]
+    from .stress_report import report_section
+
+    parts += report_section(sweep_dir)  # the stress suite's files, when `exocrutch stress` has made them
     parts.append("<h2>Runs</h2><table><tr><th>Run</th><th>Weight</th><th>Seed</th><th>Status</th><th>Error</th></tr>")
     for r in man.get("runs", []):
         parts.append(f"<tr><td>{html.escape(r['name'])}</td><td>{r['weight']:g}</td><td>{r['seed']}</td>"
