@@ -202,3 +202,56 @@ def test_env_refuses_a_bad_user(kw, word):
 
     with pytest.raises(EnvConfigError, match=word):
         EnvConfig.from_preset("gait", **kw)
+
+
+# --------------------------------------------------------------------------------------------- population
+def test_population_is_seeded_spans_its_ranges_and_splits_in_two():
+    from exocrutch.population import population
+
+    pop = population("clinic", n=20, seed=0, held_out=5)
+    assert pop == population("clinic", n=20, seed=0, held_out=5)
+    assert population("clinic", n=20, seed=1).users != pop.users
+    heights = np.array([u.height for u in pop.users])
+    bmis = np.array([u.bmi for u in pop.users])
+    assert heights.min() >= 1.50 and heights.max() <= 1.95 and np.ptp(heights) > 0.35  # Latin hypercube: spread
+    assert bmis.min() >= 18.0 - 0.1 and bmis.max() <= 32.0 + 0.1 and np.ptp(bmis) > 11  # mass rounded to 0.1 kg
+    assert sorted(u.sex for u in pop.users) == ["f"] * 10 + ["m"] * 10
+    assert len(pop.held_out) == 5 and len(pop.train) == 15
+    assert set(pop.held_out) | set(pop.train) == set(pop.users) and not set(pop.held_out) & set(pop.train)
+    held = sorted(u.height for u in pop.held_out)  # one in each fifth of the statures
+    assert all(h > lo for h, lo in zip(held, np.quantile(heights, [0, 0.2, 0.4, 0.6, 0.8])))
+    assert len({u.name for u in pop.users}) == 20
+
+
+@pytest.mark.parametrize("kw,word", [(dict(name="gym"), "unknown population"), (dict(n=1), "n=1"),
+                                     (dict(held_out=20), "held_out=20"), (dict(seed=-1), "seed=-1")])
+def test_bad_population_is_one_line(kw, word, capsys):
+    from exocrutch.population import PopulationError, population
+
+    with pytest.raises(PopulationError, match=word):
+        population(**kw)
+    args = {"name": "--population", "n": "--n", "held_out": "--held-out", "seed": "--seed"}
+    with pytest.raises(SystemExit) as e:
+        main(["users", *[x for k, v in kw.items() for x in (args[k], str(v))]])
+    err = capsys.readouterr().err.strip()
+    assert e.value.code == 2 and err.startswith("error:") and "\n" not in err
+
+
+def test_a_policy_on_a_user_reports_the_load_in_the_users_weight(tmp_path):
+    from exocrutch.population import User
+    from exocrutch.study.gaitanalysis import GaitCriteria
+    from exocrutch.study.users import evaluate_user, write_users
+
+    class Still:  # holds the standing pose: PD targets at the stand keyframe
+        def act(self, obs, deterministic=True):
+            return np.zeros(10, np.float32)
+
+    (tmp_path / "config.yaml").write_text("env_id: ExoCrutch-v0\nenv_kwargs:\n  preset: tuned\n")
+    heavy = User("heavy", 1.80, 110.0, "m")
+    row = evaluate_user(Still(), tmp_path, heavy, [0], 30, GaitCriteria())
+    system = M.total_mass(M.build_model(M.ModelConfig(height=1.80, mass=110.0, sex="m")))
+    assert row["crutch_load_user_bw"] == pytest.approx(row["crutch_load_system_bw"] * system / 110.0, rel=1e-6)
+    assert row["crutch_load_user_bw"] > 5 and row["falls"] == 0 and row["episodes"] == 1
+    assert not row["crutch_gait"]  # 0.3 s of standing is no gait
+    files = write_users([{"run": "r", "split": "held_out", **row}], tmp_path / "out", {})
+    assert all(p.stat().st_size > 0 for p in files)

@@ -278,6 +278,9 @@ def sweep(
         man = run_sweep(spec, jobs=jobs, ray_address=ray, echo=typer.echo)
     except _study_errors() as e:
         _fail(str(e))
+    except KeyboardInterrupt as e:  # SweepInterrupted: each run kept its resume point
+        typer.secho(str(e) or "stopped; run the same command to continue", err=True, fg=typer.colors.YELLOW)
+        raise typer.Exit(130) from None
     if any(r["status"] != "done" for r in man["runs"]):
         raise typer.Exit(1)
 
@@ -292,10 +295,13 @@ def evaluate(
                                  "every agent)"),
     gait: list[str] = typer.Option([], "--gait", help="gait criterion NAME=VALUE (exocrutch.study.GaitCriteria, "
                                    "e.g. min_step_length=0.15); repeatable"),
+    overwrite: bool = typer.Option(False, "--overwrite", help="replace a committed (git-tracked) evaluation.json "
+                                   "instead of writing evaluation.local.json beside it"),
 ):
-    """Table V metrics and the gait analysis of each run (deterministic policy); writes evaluation.json/.csv."""
+    """Table V metrics and the gait analysis of each run (deterministic policy); writes evaluation.json/.csv in
+    the run folder, or evaluation.local.json/.csv beside a committed evaluation.json (results/...)."""
     from exocrutch.study import GaitCriteria, evaluate_run
-    from exocrutch.study.evaluate import check_run
+    from exocrutch.study.evaluate import LOCAL_STEM, check_run, tracked_by_git, write_evaluation
 
     _at_least(episodes=(episodes, 1), steps=(steps, 1), weight=(weight, 0))
     seed_list = _numbers(seeds, int, "seeds")
@@ -305,12 +311,15 @@ def evaluate(
             check_run(r)
         for r in runs:
             res = evaluate_run(r, episodes=episodes, seeds=seed_list, max_steps=steps, weight=weight,
-                               criteria=criteria)
+                               criteria=criteria, write=False)
+            committed = not overwrite and tracked_by_git(Path(r) / "evaluation.json")
+            written = write_evaluation(Path(r), res, LOCAL_STEM if committed else "evaluation")
             m, g = res["metrics"], res["gait"]
             typer.echo(f"{r}: crutch cost {m['crutch_cost']:.4f}, velocity error {m['velocity_mape']:.2f} %, "
                        f"orientation error {m['orientation_mape']:.2f} %, lateral {m['lateral_displacement']:.3f} m, "
                        f"crutch load {m['crutch_force_mean_bw']:.1f} % BW, fall rate {m['fall_rate']:.2f}, "
-                       f"distance {m['distance']:.2f} m  -> {Path(r) / 'evaluation.json'}")
+                       f"distance {m['distance']:.2f} m  -> {written}"
+                       + (" (beside the committed evaluation.json; --overwrite replaces it)" if committed else ""))
             typer.echo(f"  gait: step {m['step_length']:.3f} m, cadence {m['cadence']:.0f} steps/min, clearance "
                        f"{m['swing_clearance_cm']:.2f} cm, slip {m['foot_slip_cm_per_step']:.1f} cm/step, pattern "
                        f"{g['pattern']}; crutch gait: {'yes' if g['crutch_gait'] else 'no'} "

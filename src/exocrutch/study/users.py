@@ -1,0 +1,143 @@
+"""A trained policy on other bodies: each run's policy in each user's environment (issue 29, docs/users.md).
+
+For every run and every user (and the run's own subject, for reference) the run's environment is made again
+with the user's ``user_height/user_mass/user_sex`` (the observation has the same size for every body), the policy
+is rolled out deterministically over the evaluation seeds (``study.evaluate``'s rollout) and each episode gets the
+gait analysis and verdict (``study.gaitanalysis``). One row per (run, user): the verdict (a crutch gait in every
+episode), the episodes that pass, falls, speed, and the crutch load in % of the *user's* body weight (and, as the
+rest of the study reports it, of the whole system's weight: user + exoskeleton + crutches).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from exocrutch import EPISODE_STEPS
+from exocrutch.population import User
+
+from .evaluate import EvaluationError, _jsonable, check_run, episode_metrics, eval_seeds, make_eval_env, rollout
+from .gaitanalysis import GaitCriteria, analyse
+
+GRAVITY = 9.81  # m/s², MuJoCo's default, the model's
+#: columns of users.csv, in order
+COLUMNS = ("run", "trained_w", "user", "split", "height", "mass", "sex", "bmi", "episodes", "crutch_gait",
+           "crutch_gait_episodes", "falls", "mean_velocity", "crutch_load_user_bw", "crutch_load_system_bw",
+           "crutch_cost", "failed")
+
+
+def evaluate_user(policy, run_dir: Path, user: User | None, seeds: Sequence[int], max_steps: int,
+                  criteria: GaitCriteria) -> dict:
+    """One row: ``policy`` (of ``run_dir``) in the run's environment on ``user`` (None: the run's own subject)."""
+    env = make_eval_env(run_dir, max_steps, **({} if user is None else user.env_kwargs()))
+    try:
+        episodes = []
+        for s in seeds:
+            tr, _ = rollout(policy, env, s, max_steps)
+            gait = analyse(tr, criteria)
+            episodes.append({**episode_metrics(tr), "crutch_gait": gait.crutch_gait, "failed": gait.failed,
+                             "crutch_force_mean_n": float(np.mean(tr.crutch_force_r + tr.crutch_force_l))})
+        human = user.mass if user is not None else _subject_mass(env)
+        trained_w = float(env.unwrapped.config.w_crutch_reaction_force)
+    finally:
+        env.close()
+    mean = lambda k: float(np.nanmean([e[k] for e in episodes]))  # noqa: E731
+    failed = sorted({k for e in episodes for k in e["failed"]})
+    return {"trained_w": trained_w, "user": "subject" if user is None else user.name,
+            "height": None if user is None else user.height, "mass": human,
+            "sex": None if user is None else user.sex, "bmi": None if user is None else round(user.bmi, 2),
+            "episodes": len(episodes), "crutch_gait": all(e["crutch_gait"] for e in episodes),
+            "crutch_gait_episodes": sum(bool(e["crutch_gait"]) for e in episodes),
+            "falls": int(sum(e["fell"] for e in episodes)), "mean_velocity": mean("mean_velocity"),
+            "crutch_load_user_bw": 100.0 * mean("crutch_force_mean_n") / (human * GRAVITY),
+            "crutch_load_system_bw": mean("crutch_force_mean_bw"), "crutch_cost": mean("crutch_cost"),
+            "failed": " ".join(failed)}
+
+
+def _subject_mass(env) -> float:
+    """kg: the run's own subject, the model's mass less the exoskeleton's, crutches' and contact spheres'."""
+    from exocrutch.model import SPRINGS, CrutchConfig, ExoConfig, SpringConfig, total_mass
+
+    extra = ExoConfig().total_mass + 2 * CrutchConfig().mass + len(SPRINGS) * SpringConfig().sphere_mass
+    return total_mass(env.unwrapped.sim.model) - extra
+
+
+def evaluate_users(runs: Sequence[Path], users: Sequence[User], split: dict[str, str], episodes: int = 5,
+                   max_steps: int = EPISODE_STEPS, with_subject: bool = True, progress: bool = True) -> list[dict]:
+    """Rows of :func:`evaluate_user` for every run × (its subject, then ``users``); ``split`` names each user's
+    part of the population."""
+    from exocrutch.ppo import load_policy
+
+    criteria, seeds = GaitCriteria(), eval_seeds(episodes)
+    jobs = [(Path(r), u) for r in runs for u in ([None] if with_subject else []) + list(users)]
+    if progress:
+        from tqdm.auto import tqdm
+        jobs = tqdm(jobs, desc="users", unit="user")
+    rows, policies = [], {}
+    for run, user in jobs:
+        if run not in policies:
+            check_run(run)
+            try:
+                policies[run] = load_policy(run / "policy.pt")
+            except Exception as e:  # noqa: BLE001 - CheckpointError and friends: one line
+                raise EvaluationError(f"{run}: {e}") from None
+        row = evaluate_user(policies[run], run, user, seeds, max_steps, criteria)
+        rows.append({"run": run.name, "split": "subject" if user is None else split[user.name], **row})
+    return rows
+
+
+def write_users(rows: list[dict], out_dir: Path, meta: dict) -> list[Path]:
+    """``users.csv`` (one row per run and user), ``users.json`` (the rows and how they were made) and
+    ``users.png`` (:func:`plot_users`) in ``out_dir``."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with (out_dir / "users.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=COLUMNS)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{r[k]:.4g}" if isinstance(r[k], float) else r[k]) for k in COLUMNS})
+    (out_dir / "users.json").write_text(json.dumps(_jsonable({**meta, "rows": rows}), indent=2))
+    plot_users(rows, out_dir / "users.png")
+    return [out_dir / n for n in ("users.csv", "users.json", "users.png")]
+
+
+def plot_users(rows: list[dict], path: Path) -> Path:
+    """Crutch load (% of the user's weight) against height and against mass, one colour per run; a filled
+    marker: the gait verdict holds in every episode, hollow: it fails (the label: episodes that pass, falls); a
+    dashed line: the run on its own subject."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = list(dict.fromkeys(r["run"] for r in rows))
+    users = [r for r in rows if r["height"] is not None]
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
+    for ax, key, label in ((axes[0], "height", "height [m]"), (axes[1], "mass", "body mass [kg]")):
+        for k, run in enumerate(runs):
+            colour = f"C{k}"
+            mine = [r for r in users if r["run"] == run]
+            for r in mine:
+                ax.scatter(r[key], r["crutch_load_user_bw"], s=60, edgecolors=colour,
+                           facecolors=colour if r["crutch_gait"] else "none", marker="o" if r["sex"] == "m" else "s",
+                           label=None)
+                fell = f", {r['falls']} fell" if r["falls"] else ""
+                ax.annotate(f"{r['crutch_gait_episodes']}/{r['episodes']}{fell}", (r[key], r["crutch_load_user_bw"]),
+                            textcoords="offset points", xytext=(5, 4), fontsize=7, color=colour)
+            ax.scatter([], [], color=colour, label=run)
+            for r in rows:  # the run on its own subject, for reference
+                if r["run"] == run and r["height"] is None:
+                    ax.axhline(r["crutch_load_user_bw"], color=colour, ls="--", lw=0.8)
+        ax.set_xlabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("mean crutch load [% of the user's weight]")
+    axes[0].legend(title="filled: crutch gait in every episode\nsquare: f, circle: m\ndashed: on the run's subject",
+                   fontsize=8, title_fontsize=7)
+    fig.suptitle("The runs' policies on the population's users (label: episodes with a crutch gait, falls)",
+                 fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
