@@ -255,3 +255,41 @@ def test_a_policy_on_a_user_reports_the_load_in_the_users_weight(tmp_path):
     assert not row["crutch_gait"]  # 0.3 s of standing is no gait
     files = write_users([{"run": "r", "split": "held_out", **row}], tmp_path / "out", {})
     assert all(p.stat().st_size > 0 for p in files)
+
+
+# --------------------------------------------------------------------------------------------- one controller
+def test_gait_population_draws_a_training_user_per_episode_with_its_own_body_and_reference():
+    from exocrutch.envs.core import reference_gait
+    from exocrutch.envs.vector import ExoCrutchVectorEnv
+    from exocrutch.population import population
+
+    env = ExoCrutchVectorEnv(6, preset="gait_population", population_size=3, population_held_out=1)
+    sim = env.sim
+    train = population("clinic", 3, 0, 1).train
+    assert [u.name for u in sim.users] == [u.name for u in train]
+    obs, _ = env.reset(seed=3)
+    drawn = sim.user_index.copy()
+    assert set(drawn) == {0, 1}  # both bodies in use among six copies
+    env.reset(seed=3)
+    assert np.array_equal(sim.user_index, drawn)  # the draw follows the reset seed
+    for i, k in enumerate(drawn):
+        u = train[k]
+        assert obs[i, -2:] == pytest.approx([u.height, u.mass / 100.0])  # observe_user: the typed-in numbers
+        assert M.total_mass(sim.model_of(i)) == pytest.approx(u.mass + M.total_mass(M.build_model()) - 62.2, rel=1e-3)
+        ref = reference_gait(sim.cfg.__class__.from_preset("gait_frontal", **u.env_kwargs()))
+        assert sim.qpos()[i, 2] == pytest.approx(ref.root_height)  # reset on the user's own reference gait
+    _, _, _, _, info = env.step(np.zeros((6, sim.n_act)))
+    assert np.all(info["imitation_error"] < 5e-3)  # the targets are each user's reference, not the subject's
+    from exocrutch.envs.core import observation_layout
+
+    assert obs.shape[1] == sum(size for _, size, _ in observation_layout(sim.n_act, True, sim.joints)) + 2
+
+
+@pytest.mark.parametrize("kw,word", [(dict(population="gym"), "unknown population"),
+                                     (dict(population="clinic", population_held_out=20), "held_out=20"),
+                                     (dict(population="clinic", user_height=1.7, user_mass=70.0), "not with a population")])
+def test_env_refuses_a_bad_population(kw, word):
+    from exocrutch.envs import EnvConfig, EnvConfigError
+
+    with pytest.raises(EnvConfigError, match=word):
+        EnvConfig.from_preset("gait", **kw)

@@ -154,6 +154,26 @@ class EnvConfig:
     user_height: float | None = None
     user_mass: float | None = None
     user_sex: str | None = None
+    #: a population (``exocrutch.population.POPULATIONS``): every episode of every copy is one of its training users
+    #: (drawn from the copy's reset seed), with that user's model and reference gait; None: one body
+    population: str | None = None
+    population_size: int = 20
+    population_seed: int = 0
+    population_held_out: int = 5
+    #: the observation ends with the user's stature [m] and body mass [kg / 100], as a clinician types them in
+    observe_user: bool = False
+    # --- training in a varied world (docs/robustness.md, "Training randomisation"): each range is drawn uniformly
+    # per episode from the episode's random generator (so from the seed) and applied by ``envs.perturb``, the
+    # stress suite's engine; None / 0 is off, as in every preset but ``gait_robust``. Evaluation, selection and
+    # the stress suite run the nominal world (``NOMINAL_WORLD``)
+    rand_person_mass: tuple[float, float] | None = None  # × the human segments' mass and inertia
+    rand_friction: tuple[float, float] | None = None  # sliding friction of the floor, feet and crutch tips
+    rand_slope_deg: tuple[float, float] | None = None  # floor slope along the walk, positive uphill [deg]
+    rand_motor_strength: tuple[float, float] | None = None  # × the torque of every motor
+    rand_latency_steps: int = 0  # control latency drawn from 0 … this many control steps (10 ms each)
+    rand_noise_level: float = 0.0  # sensor noise drawn from 0 … this level (× ``envs.perturb.NOISE_SCALES``)
+    kick_speed: float = 0.0  # m/s; the whole body kicked by up to this, in a random horizontal direction
+    kick_interval: tuple[float, float] = (3.0, 5.0)  # s between kicks, drawn uniformly (the first one too)
 
     NONNEGATIVE = ("frame_skip", "arm_pd_stiffness", "arm_pd_damping", "pd_leg_stiffness", "pd_leg_damping",
                    "pd_arm_stiffness", "pd_arm_damping", "pd_action_scale", "pd_frontal_action_scale",
@@ -214,6 +234,32 @@ class EnvConfig:
             raise EnvConfigError(f"crutch_force_exponent={self.crutch_force_exponent!r} is not 1 or 2")
         object.__setattr__(self, "healthy_z_range", (float(lo), float(hi)))
         self._check_user()
+        self._check_population()
+        self._check_randomisation()
+
+    def _check_randomisation(self) -> None:
+        """Each randomisation range ordered and within what the perturbation engine applies."""
+        allowed = {"rand_person_mass": (0.0, None), "rand_friction": (0.0, None), "rand_slope_deg": (-45.0, 45.0),
+                   "rand_motor_strength": (0.0, None), "kick_interval": (0.0, None)}
+        for name, (lo_ok, hi_ok) in allowed.items():
+            r = getattr(self, name)
+            if r is None:
+                continue
+            lo, hi = float(r[0]), float(r[1])
+            if not (lo <= hi and lo > lo_ok and (hi_ok is None or hi < hi_ok)):
+                bound = f"{lo_ok:g} < min <= max" + ("" if hi_ok is None else f" < {hi_ok:g}")
+                raise EnvConfigError(f"{name}={r!r} is not allowed: it must be a range (min, max) with {bound}")
+            object.__setattr__(self, name, (lo, hi))
+        if int(self.rand_latency_steps) != self.rand_latency_steps or self.rand_latency_steps < 0:
+            raise EnvConfigError(f"rand_latency_steps={self.rand_latency_steps!r} is not allowed: it must be an "
+                                 "integer >= 0")
+        _check_nonnegative("rand_noise_level", self.rand_noise_level)
+        _check_nonnegative("kick_speed", self.kick_speed)
+
+    @property
+    def randomised(self) -> bool:
+        """Whether episodes are drawn from a varied world (any ``rand_*`` range or kicks set)."""
+        return any(getattr(self, f) not in (None, 0, 0.0) for f in RANDOMISATION_FIELDS if f != "kick_interval")
 
     def _check_user(self) -> None:
         """The user's height, mass and sex: both numbers or neither, in ``anthropometry``'s ranges."""
@@ -228,6 +274,21 @@ class EnvConfig:
             check_user(self.user_height, self.user_mass, "m" if self.user_sex is None else self.user_sex)
         except UserError as e:
             raise EnvConfigError(f"user_{e}") from None
+        if self.population is not None:
+            raise EnvConfigError("user_height/user_mass/user_sex name one user: not with a population "
+                                 f"({self.population!r}; set population=None)")
+
+    def _check_population(self) -> None:
+        if self.population is None:
+            return
+        from exocrutch.population import PopulationError, population
+
+        if self.xml_file is not None:
+            raise EnvConfigError("population scales the subject URDF: not with xml_file")
+        try:
+            population(self.population, self.population_size, self.population_seed, self.population_held_out)
+        except PopulationError as e:  # population_size / _seed / _held_out are its n, seed, held_out
+            raise EnvConfigError(f"population: {e}") from None
 
     @classmethod
     def from_preset(cls, preset: str = "paper", **overrides) -> "EnvConfig":
@@ -254,6 +315,11 @@ class EnvConfig:
         """The eq. 15 weight (Table IV's experiment variable)."""
         return self.scales["crutch_reaction_force"]
 
+
+#: the fields of training randomisation; ``NOMINAL_WORLD`` sets them off (evaluation, selection, stress suite)
+RANDOMISATION_FIELDS = ("rand_person_mass", "rand_friction", "rand_slope_deg", "rand_motor_strength",
+                        "rand_latency_steps", "rand_noise_level", "kick_speed", "kick_interval")
+NOMINAL_WORLD = {f.name: f.default for f in dataclasses.fields(EnvConfig) if f.name in RANDOMISATION_FIELDS}
 
 #: Named presets: overrides of the dataclass defaults. Each differs from ``paper`` for a stated reason.
 PRESETS: dict[str, dict] = {
@@ -288,3 +354,16 @@ PRESETS["gait_frontal"] = {
     "step_length": 0.28, "crutch_contact_threshold": 0.0016, "pd_ankle_inversion_stiffness": 300.0,
     "pd_ankle_inversion_damping": 15.0,
     "scales": {**PRESETS["gait"]["scales"], "foot_support": 6.0, "foot_slip": 45.0}}
+# A crutch gait for the everyday world (issue 30, docs/robustness.md "Training randomisation"): ``gait_frontal``
+# trained in a varied world, each range a little wider than the stress suite's everyday range (kicks <= 0.3 m/s,
+# person mass 0.8-1.2, friction >= 0.5, slopes -4...+4 deg, latency <= 20 ms, realistic noise) so that its edges
+# are inside what the policy saw: the person's mass 0.75-1.25, friction 0.4-1.25, slopes -5...+5 deg, motors
+# 0.85-1.15, 0-20 ms latency, sensor noise up to legged_gym's level, a kick of up to 0.4 m/s every 3-5 s.
+PRESETS["gait_robust"] = {
+    **PRESETS["gait_frontal"], "rand_person_mass": (0.75, 1.25), "rand_friction": (0.4, 1.25),
+    "rand_slope_deg": (-5.0, 5.0), "rand_motor_strength": (0.85, 1.15), "rand_latency_steps": 2,
+    "rand_noise_level": 1.0, "kick_speed": 0.4, "kick_interval": (3.0, 5.0)}
+# One controller for many users (issue 29, docs/users.md): ``gait_frontal`` with a user of the "clinic" population's
+# training part (15 of 20) drawn for every episode, each with the reference gait solved on that body, and the
+# user's stature and mass at the end of the observation
+PRESETS["gait_population"] = {**PRESETS["gait_frontal"], "population": "clinic", "observe_user": True}

@@ -58,6 +58,17 @@ def model_config(cfg: EnvConfig) -> ModelConfig | None:
     return _model_config(cfg.urdf, cfg.crutch_tip_lateral, cfg.frontal_plane, cfg.frontal_axes, _user(cfg))
 
 
+def _subject_size(cfg: EnvConfig) -> tuple[float, float]:
+    """The configured subject's stature [m] and mass [kg] (``observe_user`` without a user: the URDF's)."""
+    from exocrutch.anthropometry import subject_measures
+    from exocrutch.model import human_spec
+
+    if cfg.xml_file is not None:
+        return float("nan"), float("nan")
+    spec = human_spec(model_config(cfg))
+    return subject_measures(spec)["stature"], float(sum(b.mass for b in spec.bodies))
+
+
 def compiled_model(cfg: EnvConfig) -> mujoco.MjModel:
     """The (cached, shared: copy before editing) compiled model of ``cfg``."""
     return _compiled(cfg.urdf, cfg.xml_file, cfg.crutch_tip_lateral, cfg.frontal_plane, cfg.frontal_axes, _user(cfg))
@@ -122,7 +133,7 @@ OBSERVED_BODIES = ("Pelvis", "thigh_r", "shank_r", "foot_r", "thigh_l", "shank_l
 
 
 def observation_layout(n_act: int, gait_clock: bool = False,
-                       joints: tuple[str, ...] = tuple(JOINTS)) -> list[tuple[str, int, str]]:
+                       joints: tuple[str, ...] = tuple(JOINTS), user: bool = False) -> list[tuple[str, int, str]]:
     """(name, size, units) of each observation slice, in order (§II-C, plus root height and linear velocity,
     and the gait clock with a reference gait); ``joints``: the model's ``joint_names``."""
     n_bodies, n_joints = len(OBSERVED_BODIES), len(joints)
@@ -139,7 +150,7 @@ def observation_layout(n_act: int, gait_clock: bool = False,
         ("com_inertia", 10 * n_bodies, "MuJoCo cinert of " + ", ".join(OBSERVED_BODIES) + " (kg·m², kg·m, kg)"),
         ("com_velocity", 6 * n_bodies, "MuJoCo cvel of the same bodies (rad/s, m/s)"),
         ("actuator_forces", n_act, "N·m, the motor torques applied in the last step"),
-    ] + clock
+    ] + clock + ([("user", 2, "the user's stature [m] and body mass [kg / 100] (observe_user)")] if user else [])
 
 
 class Sim:
@@ -200,7 +211,9 @@ class Sim:
         if self.ref is not None:  # reference columns of the actuated joints, in actuator order
             self._ref_cols = np.array([self.joints.index(m.actuator(int(a)).name) for a in self.actuated])
         self.has_clock = self.ref is not None and cfg.gait_clock
-        self.obs_dim = sum(size for _, size, _ in observation_layout(self.n_act, self.has_clock, self.joints))
+        self.observe_user = cfg.observe_user
+        self.obs_dim = sum(size for _, size, _ in observation_layout(self.n_act, self.has_clock, self.joints,
+                                                                      self.observe_user))
         self.body_weight = total_mass(m) * float(np.linalg.norm(m.opt.gravity))  # the nominal model's
         self.body_weights = np.full(self.n, self.body_weight)  # each copy's (its own model's): % BW, thresholds
         # state layout: [time, qpos, qvel, act, ...]
@@ -211,6 +224,64 @@ class Sim:
         self._key_state = np.zeros(self.nstate)
         mujoco.mj_getState(m, d, self._key_state, STATE_SPEC)
         self._derived = np.zeros((self.n, 16 * len(OBSERVED_BODIES)))
+        self._init_users(cfg)
+
+    # ------------------------------------------------------------------ users (a population)
+    def _init_users(self, cfg: EnvConfig) -> None:
+        """The bodies the copies can be: the configured one, or every training user of ``cfg.population`` (each
+        with its model, reference gait and standing state). Copy i is body ``self.user_index[i]``."""
+        self.user_index = np.zeros(self.n, dtype=int)
+        self.users = [None]  # exocrutch.population.User, or None: the configured body
+        self._bodies = [(self.model, self.ref, self._key_state, getattr(self, "_target0", None))]
+        if cfg.population is not None:
+            from exocrutch.population import population
+
+            self.users = population(cfg.population, cfg.population_size, cfg.population_seed,
+                                    cfg.population_held_out).train
+            self._bodies = [self._body(dataclasses.replace(cfg, population=None, **u.env_kwargs()))
+                            for u in self.users]
+        height, mass = (cfg.user_height, cfg.user_mass) if cfg.user_height is not None else (
+            _subject_size(cfg) if cfg.observe_user else (0.0, 0.0))
+        self._user_obs = np.tile([height, mass / 100.0], (self.n, 1))
+        if cfg.population is not None:
+            for i in range(self.n):
+                self.set_user(i, 0)
+
+    def _body(self, cfg: EnvConfig) -> tuple:
+        model = load_model(cfg)
+        ref = reference_gait(cfg)
+        if ref is not None and self.ref is not None and ref.period != self.ref.period:
+            raise ValueError("every user's reference gait must have the same period (one phase clock)")
+        d = mujoco.MjData(model)
+        mujoco.mj_resetDataKeyframe(model, d, model.key("stand").id)
+        state = np.zeros(self.nstate)
+        mujoco.mj_getState(model, d, state, STATE_SPEC)
+        target0 = model.key_qpos[model.key("stand").id][self._act_qpos] if self.pd else None
+        return model, ref, state, target0
+
+    def set_user(self, i: int, k: int) -> None:
+        """Make copy ``i`` body ``k`` of ``self.users`` (its model, reference gait and standing state) from its
+        next reset on."""
+        self.user_index[i] = k
+        self.set_copy_model(i, self._bodies[k][0])
+        if self.users[k] is not None:
+            self._user_obs[i] = [self.users[k].height, self.users[k].mass / 100.0]
+
+    def _ref_of(self, i: int):
+        return self._bodies[self.user_index[i]][1]
+
+    def _per_body(self, phase: np.ndarray, table: str) -> np.ndarray:
+        """``joints_at`` / ``points_at`` of each copy's own reference gait at its ``phase``."""
+        if len(self._bodies) == 1:
+            return getattr(self.ref, table)(phase)
+        out = None
+        for k, (_, ref, _, _) in enumerate(self._bodies):
+            mine = self.user_index == k
+            if mine.any():
+                values = getattr(ref, table)(phase[mine])
+                out = np.empty((self.n,) + values.shape[1:]) if out is None else out
+                out[mine] = values
+        return out
 
     # ------------------------------------------------------------------ state views
     def qpos(self):
@@ -223,7 +294,9 @@ class Sim:
     def reset_state(self, i: int, rng: np.random.Generator) -> None:
         """Standing keyframe (or the reference gait's state) with uniform noise on the joint angles and
         velocities, drawn from ``rng``."""
-        s = self._key_state.copy()
+        if len(self._bodies) > 1:  # a population: this episode's user, from the copy's own generator
+            self.set_user(i, int(rng.integers(len(self._bodies))))
+        s = self._bodies[self.user_index[i]][2].copy()
         c = self.cfg.reset_noise_scale
         if self.ref is not None:
             self._reference_state(i, s, rng)
@@ -238,7 +311,7 @@ class Sim:
 
     def _reference_state(self, i: int, s: np.ndarray, rng: np.random.Generator) -> None:
         """Overwrite state ``s`` with the reference gait at a random phase (RSI) or phase 0, noise kept."""
-        ref, c = self.ref, self.cfg.reset_noise_scale
+        ref, c = self._ref_of(i), self.cfg.reset_noise_scale
         self.phase[i] = rng.uniform() if self.cfg.reference_state_init else 0.0
         q, qd = ref.at(self.phase[i:i + 1])
         s[self.q0 + self.idx.joint_qpos] = q[0] + rng.uniform(-c, c, q.shape[1])
@@ -252,9 +325,9 @@ class Sim:
     def pd_targets(self, action: np.ndarray) -> np.ndarray:
         """Joint-angle targets of the PD motors: the standing pose, or the reference gait one control step
         ahead, plus ``pd_action_scale`` (legs: ``pd_leg_action_scale``) rad per unit of the (clipped) action."""
-        base = self._target0
+        base = self._target0 if len(self._bodies) == 1 else np.stack([b[3] for b in self._bodies])[self.user_index]
         if self.ref is not None:
-            base = self.ref.joints_at(self.phase + self.dt / self.ref.period)[:, self._ref_cols]
+            base = self._per_body(self.phase + self.dt / self.ref.period, "joints_at")[:, self._ref_cols]
         return base + self._action_scale * action
 
     def step(self, action: np.ndarray) -> np.ndarray:
@@ -327,7 +400,7 @@ class Sim:
         obs = np.concatenate([
             qp[:, 3:7], qp[:, 2:3], qp[:, i.joint_qpos], qp[:, i.spring_qpos],
             qv[:, 0:3], qv[:, 3:6], qv[:, i.joint_qvel], qv[:, i.spring_qvel],
-            self._derived, self.torque, *self._clock(),
+            self._derived, self.torque, *self._clock(), *([self._user_obs] if self.observe_user else []),
         ], axis=1)
         return np.nan_to_num(obs, nan=0.0, posinf=1e6, neginf=-1e6).astype(np.float64)
 
@@ -343,9 +416,9 @@ class Sim:
             zero = np.zeros(self.n)
             return {"phase": zero, "imitation_error": zero, "end_effector_error": zero, "support_match": zero,
                     "foot_support_match": zero, "foot_slip_speed": zero, "swing_clearance_shortfall": zero}
-        q_ref = self.ref.joints_at(self.phase)
+        q_ref = self._per_body(self.phase, "joints_at")
         error = np.mean((qp[:, self.idx.joint_qpos] - q_ref) ** 2, axis=1)
-        places = np.sum((self.support_places - self.ref.points_at(self.phase)) ** 2, axis=2).mean(axis=1)
+        places = np.sum((self.support_places - self._per_body(self.phase, "points_at")) ** 2, axis=2).mean(axis=1)
         threshold = self.cfg.support_load_bw * self.body_weights[:, None]
         loads = np.stack([forces[:, 0:4].sum(1), forces[:, 4:8].sum(1), forces[:, 8], forces[:, 9]], axis=1)
         stance = in_stance(self.phase)  # planted: above the stance threshold; in swing: below the unloaded one

@@ -9,8 +9,10 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
+from exocrutch import EPISODE_STEPS
 from exocrutch.envs.config import EnvConfig
 from exocrutch.envs.core import STATE_SPEC, Sim, observation_layout
+from exocrutch.envs.perturb import Randomiser
 
 
 #: env_kwargs that set up the batched simulator (``ExoCrutchVectorEnv``), not the task: the single env ignores them
@@ -120,6 +122,8 @@ class ExoCrutchEnv(gym.Env):
                  camera: str = "side", **kwargs):
         self.config = task_config(preset, **kwargs)
         self.sim = Sim(self.config, num_envs=1, num_threads=1)
+        # a varied world (rand_* ranges, kicks), drawn again at every reset; episodes of the registered length
+        self.randomiser = Randomiser(self.sim, EPISODE_STEPS) if self.config.randomised else None
         self.model = self.sim.model
         self.data = mujoco.MjData(self.model)
         self.frame_skip = self.config.frame_skip
@@ -134,6 +138,11 @@ class ExoCrutchEnv(gym.Env):
         self.observation_space = spaces.Box(-np.inf, np.inf, (self.sim.obs_dim,), np.float64)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode={render_mode!r} is not one of {self.metadata['render_modes']}")
+        from exocrutch.glbackend import has_display
+
+        if not has_display():  # the modes this machine serves: a headless check_env skips the viewer window, and
+            # render_mode="human" still fails at its first frame, in one line saying what to use instead
+            self.metadata = {**self.metadata, "render_modes": [m for m in self.metadata["render_modes"] if m != "human"]}
         if camera not in ("side", "front"):
             raise ValueError(f"camera={camera!r} is not one of 'side', 'front'")
         self.render_mode = render_mode
@@ -147,7 +156,7 @@ class ExoCrutchEnv(gym.Env):
 
     @property
     def observation_layout(self):
-        return observation_layout(self.sim.n_act, self.sim.has_clock, self.sim.joints)
+        return observation_layout(self.sim.n_act, self.sim.has_clock, self.sim.joints, self.sim.observe_user)
 
     # ------------------------------------------------------------------ the MuJoCo state
     def set_state(self, qpos, qvel) -> None:
@@ -177,18 +186,20 @@ class ExoCrutchEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         self.sim.reset_state(0, self.np_random)
+        if self.randomiser is not None:
+            self.randomiser.reset(0, self.np_random)
         self.sim.ctrl[0] = 0.0
         self._sync_data()
         quantities = self.sim.quantities()
         if self.render_mode == "human":
             self.render()
-        return self.sim.observation()[0], {**{k: float(v[0]) for k, v in quantities.items()}, **self._motor_info()}
+        return self._observation(), {**{k: float(v[0]) for k, v in quantities.items()}, **self._motor_info()}
 
     def step(self, action):
         a = np.asarray(action, dtype=np.float64)
         if a.shape != self.action_space.shape:
             raise ValueError(f"action has shape {a.shape}; expected {self.action_space.shape}")
-        unstable = self.sim.step(a[None])
+        unstable = self.sim.step(a[None]) if self.randomiser is None else self.randomiser.step(a[None])
         terms, quantities, healthy = self.sim.step_outcome(a[None])
         if unstable[0]:
             terms = {k: np.zeros(1) for k in terms}
@@ -198,7 +209,11 @@ class ExoCrutchEnv(gym.Env):
         if self.render_mode == "human":
             self.render()
         info = {**_info(terms, quantities, 0, unstable[0]), **self._motor_info()}
-        return self.sim.observation()[0], reward, terminated, False, info
+        return self._observation(), reward, terminated, False, info
+
+    def _observation(self) -> np.ndarray:
+        obs = self.sim.observation()
+        return (obs if self.randomiser is None else self.randomiser.observe(obs))[0]
 
     def render(self):
         """The frame of ``render_mode`` (None for ``"human"``, which updates the viewer window instead)."""

@@ -33,7 +33,8 @@ COLUMNS = ("run", "trained_w", "user", "split", "height", "mass", "sex", "bmi", 
 def evaluate_user(policy, run_dir: Path, user: User | None, seeds: Sequence[int], max_steps: int,
                   criteria: GaitCriteria) -> dict:
     """One row: ``policy`` (of ``run_dir``) in the run's environment on ``user`` (None: the run's own subject)."""
-    env = make_eval_env(run_dir, max_steps, **({} if user is None else user.env_kwargs()))
+    # one body: the user (or the run's subject), also for a run trained on a population (gait_population)
+    env = make_eval_env(run_dir, max_steps, population=None, **({} if user is None else user.env_kwargs()))
     try:
         episodes = []
         for s in seeds:
