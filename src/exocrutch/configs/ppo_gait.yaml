@@ -34,6 +34,7 @@ update_impl: fused
 torch_threads: 1
 checkpoint_every: 50
 keep_checkpoints: 100       # all of them, for `exocrutch select` (~1 MB each)
+select_after_training: true  # `exocrutch sweep` then runs `exocrutch select` on each run
 tensorboard: true
 progress_bar: true
 log_episode_means: [crutch_load_bw, x_velocity]   # per-episode means in progress.csv

@@ -37,6 +37,7 @@ checkpoint_every: 50
 keep_checkpoints: 100       # all of them, for `exocrutch select` (~1 MB each)
 validation_episodes: 10     # `exocrutch select` checks each checkpoint on 10 episodes instead of 5
 selection_rule: steadiest   # ties: the checkpoint whose neighbours pass the most (docs/gait_analysis.md, "Choosing the policy")
+select_after_training: true  # `exocrutch sweep` then runs `exocrutch select` on each run
 tensorboard: true
 progress_bar: true
 log_episode_means: [crutch_load_bw, x_velocity]   # per-episode means in progress.csv

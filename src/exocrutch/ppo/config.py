@@ -18,6 +18,8 @@ import yaml
 
 
 UPDATE_IMPLS = ("fused", "autograd")
+#: ``update_impl`` that picks the one that fits the network: fused for one hidden layer, autograd for more
+AUTO_UPDATE = "auto"
 UPDATE_THREADS = (1, 2)
 #: tie-breaks of `exocrutch select` among the checkpoints passing the most validation episodes (study/selection.RULES)
 SELECTION_RULES = ("latest", "steadiest")
@@ -83,7 +85,8 @@ class PPOConfig:
     # --- implementation / bookkeeping ----------------------------------------------------
     # "fused": the whole K-epoch update as one numba-compiled call with a hand-written backward
     # (ppo/fastupdate.py; one hidden layer, Table III).  "autograd": torch autograd, the reference (any depth).
-    update_impl: str = "fused"
+    # "auto" (the default) picks fused for one hidden layer, autograd for more (CleanRL's [64, 64] just works)
+    update_impl: str = AUTO_UPDATE
     torch_threads: int = 1
     # threads of the fused update: 2 computes the actor's and the critic's gradient and Adam step side by side
     # (bit-identical to 1; docs/throughput.md)
@@ -100,6 +103,12 @@ class PPOConfig:
     #: how `exocrutch select` breaks ties among the checkpoints passing the most episodes: "latest" or
     #: "steadiest" (the one whose neighbouring checkpoints pass the most; study/selection.RULES)
     selection_rule: str = "latest"
+    #: `exocrutch sweep` runs `exocrutch select` on each run when it has trained (the walking presets ask for it;
+    #: `sweep` then `table` is then the whole pipeline); not used in training
+    select_after_training: bool = False
+    #: a policy.pt (or run folder) whose weights and observation normalisation start the run instead of a fresh
+    #: network: a curriculum (``gait_robust`` starts from the nominal ``gait_frontal`` policy); None: fresh
+    init_policy: str | None = None
     tensorboard: bool = True
     progress_bar: bool = True
     #: per-step ``info`` keys logged as per-episode means in progress.csv (when the env provides them), beside
@@ -108,7 +117,7 @@ class PPOConfig:
 
     # fields that may differ between a run and its resumption
     RESUME_MUTABLE = ("total_iterations", "keep_checkpoints", "tensorboard", "progress_bar", "log_episode_means",
-                      "update_threads", "validation_episodes", "selection_rule")
+                      "update_threads", "validation_episodes", "selection_rule", "select_after_training")
 
     def __post_init__(self) -> None:
         self.validate()
@@ -144,6 +153,8 @@ class PPOConfig:
                 fail(f.name, "must be a string")
         if not self.env_id:
             fail("env_id", "must be a non-empty gymnasium id")
+        if self.init_policy is not None and not (isinstance(self.init_policy, str) and self.init_policy):
+            fail("init_policy", "must be null or the path of a policy.pt or run folder")
         if not isinstance(self.log_episode_means, list) or not all(isinstance(k, str) for k in self.log_episode_means):
             fail("log_episode_means", "must be a list of info key names")
         if not isinstance(self.env_kwargs, dict) or not all(isinstance(k, str) for k in self.env_kwargs):
@@ -183,8 +194,10 @@ class PPOConfig:
         self.hidden_sizes = list(self.hidden_sizes)
         if self.input_activation not in ("tanh", "none"):
             fail("input_activation", "allowed: 'tanh', 'none'")
+        if self.update_impl == AUTO_UPDATE and isinstance(self.hidden_sizes, list):
+            self.update_impl = "fused" if len(self.hidden_sizes) == 1 else "autograd"
         if self.update_impl not in UPDATE_IMPLS:
-            fail("update_impl", f"allowed: {', '.join(map(repr, UPDATE_IMPLS))}")
+            fail("update_impl", f"allowed: {', '.join(map(repr, (AUTO_UPDATE, *UPDATE_IMPLS)))}")
         if self.update_threads not in UPDATE_THREADS:
             fail("update_threads", f"allowed: {', '.join(map(str, UPDATE_THREADS))} (the fused update runs the actor "
                                    "and the critic side by side)")

@@ -157,29 +157,41 @@ class RolloutCollector:
             rollout.inputs[t], rollout.actions[t], rollout.logp[t], rollout.values[t] = learner.act(
                 np.asarray(self.next_obs, np.float64), valid)
             t1 = time.perf_counter()
-            next_obs, reward, term, trunc, info = self.envs.step(np.clip(rollout.actions[t], self.action_low,
-                                                                         self.action_high))
-            t2 = time.perf_counter()
+            reward, term, done, info = self._env_step(rollout.actions[t], valid)
             rollout.policy_s += t1 - t0
-            rollout.sim_s += t2 - t1
-            self.next_obs = np.asarray(next_obs)
-            reward = np.asarray(reward, np.float64)
-            term, trunc = np.asarray(term, bool), np.asarray(trunc, bool)
-            done = (term | trunc) & valid
+            rollout.sim_s += time.perf_counter() - t1
             truncated = done & ~term  # bootstrap with V(final observation); a termination's next value is 0
             if truncated.any():
                 rollout.boot_values[t][truncated] = learner.value(self._final_obs(info, truncated))
             rollout.rewards[t] = learner.reward_scaler(reward, done, valid)
             rollout.dones[t] = done | ~valid  # invalid (reset) steps are cut out of the GAE recursion
             rollout.valid[t] = valid
-            self._count_episodes(reward, valid, done, info)
-            self.pending = done if self.autoreset == NEXT_STEP else self._no_pending
         last_values = learner.value(self.next_obs)
         rollout.advantages, rollout.returns = compute_gae(
             rollout.rewards, rollout.values.astype(np.float64), rollout.dones, rollout.boot_values.astype(np.float64),
             last_values.astype(np.float64), gamma, gae_lambda)
         rollout.episodes = self.episodes.summary()
         return rollout
+
+    def _env_step(self, actions: np.ndarray, valid: np.ndarray):
+        """One step of every env with ``actions`` (clipped to the action space), the running episodes and the
+        next observation updated; returns (raw reward, terminated, done, info)."""
+        next_obs, reward, term, trunc, info = self.envs.step(np.clip(actions, self.action_low, self.action_high))
+        self.next_obs = np.asarray(next_obs)
+        reward = np.asarray(reward, np.float64)
+        term, trunc = np.asarray(term, bool), np.asarray(trunc, bool)
+        done = (term | trunc) & valid
+        self._count_episodes(reward, valid, done, info)
+        self.pending = done if self.autoreset == NEXT_STEP else self._no_pending
+        return reward, term, done, info
+
+    def replay(self, actions: np.ndarray) -> None:
+        """Step the envs through one iteration's recorded actions (T x N x A) as :meth:`collect` did, without a
+        policy. After the same deterministic reset this rebuilds the envs' state and the running episodes exactly:
+        a Ctrl-C's resume point (trainer.py) needs no env state in its file."""
+        self.episodes.start_rollout()
+        for a in actions:
+            self._env_step(a, ~self.pending)
 
     def _final_obs(self, info: dict, which: np.ndarray) -> np.ndarray:
         if self.autoreset == SAME_STEP:

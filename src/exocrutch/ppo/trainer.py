@@ -13,11 +13,19 @@ episodes (not counted in the episode statistics).  A checkpoint therefore only n
 resumed run bit-identical to an uninterrupted one.  A finished run extended with a larger ``total_iterations``
 equals one uninterrupted run when its length was a multiple of ``checkpoint_every``; otherwise the longer run
 has one more such truncation, at the old end.
+
+Ctrl-C keeps what was trained: the trainer holds, in memory, the learner's state at the end of the last finished
+iteration and the actions taken since the envs' last deterministic reset, and on the interrupt writes them to
+``checkpoints/stopped.pt``. Resuming from it resets the envs as they were reset then, replays those actions
+(:meth:`RolloutCollector.replay`; the envs are deterministic given their reset seed and the actions), and loads the
+learner's state: the resumed run is bit-identical to an uninterrupted one, whenever the interrupt came. (Not with
+``async_update``, whose learner state is one rollout ahead: it resumes from the last regular checkpoint.)
 """
 
 from __future__ import annotations
 
 import contextlib
+import copy
 import csv
 import importlib
 import io
@@ -40,6 +48,8 @@ from .networks import NetSpec
 from .policy import POLICY_FILE
 from .rollout import NEXT_STEP, SAME_STEP, RolloutCollector
 
+#: checkpoints/<this>: the resume point a Ctrl-C writes (module docstring); not one of the kept checkpoints
+STOP_FILE = "stopped.pt"
 #: progress.csv columns that depend on wall-clock time (excluded from reproducibility checks)
 TIMING_COLUMNS = ("time_s", "sps", "sim_s", "policy_s", "update_s")
 
@@ -75,6 +85,23 @@ def make_vec_env(cfg: PPOConfig) -> gym.vector.VectorEnv:
 def env_reset_seed(seed: int, iteration: int) -> int:
     """Seed for the deterministic env reset at the start (iteration 0) and at checkpoint iterations."""
     return int(np.random.SeedSequence([seed, iteration]).generate_state(1)[0] & 0x7FFFFFFF)
+
+
+@contextlib.contextmanager
+def ignore_interrupts() -> Iterator[None]:
+    """Ctrl-C pressed again while a resume point is written is ignored until it is (main thread only: signal
+    handlers live there)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 @contextlib.contextmanager
@@ -211,6 +238,11 @@ def checkpoint_paths(run_dir: Path) -> list[Path]:
     return sorted((Path(run_dir) / "checkpoints").glob("ckpt_*.pt"))
 
 
+def can_resume(run_dir: Path) -> bool:
+    """``run_dir`` has a resume point: a checkpoint, or the one a Ctrl-C wrote."""
+    return bool(checkpoint_paths(run_dir)) or (Path(run_dir) / "checkpoints" / STOP_FILE).is_file()
+
+
 def checkpoint_tree(iteration: int, env_steps: int, config: dict, net_spec: dict, episode_keys: list[str],
                     learner_state: dict) -> dict:
     """What a checkpoint file holds (also built by legacy.py from a version-1 file)."""
@@ -226,9 +258,21 @@ def _save_checkpoint(run_dir: Path, cfg: PPOConfig, iteration: int, env_steps: i
     tree = checkpoint_tree(iteration, env_steps, cfg.to_dict(), learner.spec.to_dict(), collector.episodes.keys,
                            learner.state_dict())
     path = save_tree(run_dir / "checkpoints" / f"ckpt_{iteration:08d}.pt", CHECKPOINT_FORMAT, tree)
+    (run_dir / "checkpoints" / STOP_FILE).unlink(missing_ok=True)  # this one is newer
     for old in checkpoint_paths(run_dir)[:-cfg.keep_checkpoints]:
         old.unlink()
     return path
+
+
+def _save_stop(run_dir: Path, cfg: PPOConfig, stop: dict, learner: Learner, replay_from: int,
+               actions: list[np.ndarray]) -> Path:
+    """The Ctrl-C resume point: the learner at the end of iteration ``stop["iteration"]`` and the actions of the
+    iterations since the envs' reset at ``replay_from`` (module docstring)."""
+    tree = checkpoint_tree(stop["iteration"], stop["env_steps"], cfg.to_dict(), learner.spec.to_dict(),
+                           stop["episode_keys"], stop["learner"])
+    tree.update({"replay_from": int(replay_from), "env_reset_seed": env_reset_seed(cfg.seed, replay_from),
+                 "replay_actions": np.stack(actions)})
+    return save_tree(run_dir / "checkpoints" / STOP_FILE, CHECKPOINT_FORMAT, tree)
 
 
 def _read_resume_checkpoint(cfg: PPOConfig, run_dir: Path) -> dict:
@@ -246,22 +290,27 @@ def _read_resume_checkpoint(cfg: PPOConfig, run_dir: Path) -> dict:
         parts = [f"{k} (saved {saved_values[k]!r}, given {given_values[k]!r})" if k in saved_values else k
                  for k in diff]
         raise ConfigError(f"cannot resume {run_dir}: config differs from the saved run in {'; '.join(parts)}")
-    paths = checkpoint_paths(run_dir)
+    stop = run_dir / "checkpoints" / STOP_FILE
+    paths = checkpoint_paths(run_dir)[-1:] + ([stop] if stop.is_file() else [])  # the last regular one, a Ctrl-C's
     if not paths:
         raise CheckpointError(f"cannot resume: no checkpoint in {run_dir / 'checkpoints'}")
-    ckpt = load_tree(paths[-1], CHECKPOINT_FORMAT)
+    ckpt = max((_read_checkpoint(p, cfg) for p in paths), key=lambda c: c["iteration"])
+    if ckpt["iteration"] > cfg.total_iterations:
+        raise ConfigError(f"cannot resume: checkpoint is at iteration {ckpt['iteration']} > total_iterations="
+                          f"{cfg.total_iterations}")
+    return ckpt
+
+
+def _read_checkpoint(path: Path, cfg: PPOConfig) -> dict:
+    ckpt = load_tree(path, CHECKPOINT_FORMAT)
     try:
         ck_cfg = PPOConfig.from_dict(ckpt["config"])
-        ck_it = int(ckpt["iteration"])
+        ckpt["iteration"] = int(ckpt["iteration"])
     except (KeyError, TypeError, ValueError) as e:
-        raise CheckpointError(f"{paths[-1]} is malformed ({type(e).__name__}: {e})") from None
+        raise CheckpointError(f"{path} is malformed ({type(e).__name__}: {e})") from None
     if ck_cfg.resume_diff(cfg):
-        raise CheckpointError(f"{paths[-1]} was written with a different config "
-                              f"({', '.join(ck_cfg.resume_diff(cfg))})")
-    if ck_it > cfg.total_iterations:
-        raise ConfigError(f"cannot resume: checkpoint is at iteration {ck_it} > total_iterations="
-                          f"{cfg.total_iterations}")
-    ckpt["path"] = paths[-1]
+        raise CheckpointError(f"{path} was written with a different config ({', '.join(ck_cfg.resume_diff(cfg))})")
+    ckpt["path"] = path
     return ckpt
 
 
@@ -309,6 +358,19 @@ def train(cfg: PPOConfig, run_dir: str | Path, *, resume: bool = False, env_fn: 
             envs.close()
 
 
+def _start_from_policy(learner: Learner, spec, path: str) -> None:
+    """``init_policy``: the saved policy's weights (actor and critic) and observation statistics replace the fresh
+    network's; the optimiser, reward scaler and RNG start fresh. A network of another shape is a one-line error."""
+    from .policy import load_policy
+
+    policy = load_policy(path)
+    if policy.spec.to_dict() != spec.to_dict():
+        raise ConfigError(f"init_policy={path!r} has another network ({policy.spec.to_dict()}) than this run "
+                          f"({spec.to_dict()})")
+    learner.params.data.copy_(policy.params)  # in place: the learner's numpy views see the new weights
+    learner.obs_norm.load_state_dict(policy.normalizer.state_dict())
+
+
 def timed(job: Callable[[], dict]) -> Callable[[], tuple[dict, float]]:
     """``job`` that also returns its own run time in seconds."""
     def run() -> tuple[dict, float]:
@@ -321,6 +383,8 @@ def _train(cfg: PPOConfig, run_dir: Path, envs: gym.vector.VectorEnv, ckpt: dict
            callback: Callback | None) -> Path:
     autoreset, spec = _check_spaces(envs, cfg)
     learner = Learner(cfg, spec, envs.num_envs)
+    if ckpt is None and cfg.init_policy is not None:
+        _start_from_policy(learner, spec, cfg.init_policy)
     start, env_steps, episode_keys = _restore(ckpt, spec, learner) if ckpt is not None else (0, 0, [])
     collector = RolloutCollector(envs, autoreset, cfg.num_steps, cfg.log_episode_means, episode_keys)
     log = RunLog(run_dir, cfg, autoreset, start, resumed=ckpt is not None)  # run_dir is written from here on
@@ -330,10 +394,20 @@ def _train(cfg: PPOConfig, run_dir: Path, envs: gym.vector.VectorEnv, ckpt: dict
         learner.reward_scaler.reset()
 
     def checkpoint(iteration: int) -> None:  # the deterministic reset, then the learner's state (module docstring)
+        nonlocal reset_at, since_reset, stop
         reset_envs(iteration)
         _save_checkpoint(run_dir, cfg, iteration, env_steps, learner, collector)
+        reset_at, since_reset, stop = iteration, [], None
 
-    reset_envs(start)
+    # the Ctrl-C resume point (module docstring): the envs' last reset, the actions since, the learner after them
+    reset_at, since_reset, stop = start, [], None
+    if ckpt is not None and "replay_actions" in ckpt:  # resuming from one: the envs as they were, then the learner
+        reset_at, since_reset = int(ckpt["replay_from"]), list(np.asarray(ckpt["replay_actions"], np.float32))
+    reset_envs(reset_at)
+    for actions in since_reset:
+        collector.replay(actions)
+    if since_reset:
+        _restore(ckpt, spec, learner)  # after the replay: the global RNGs an env may draw from, too
     t_start = time.perf_counter()
     iteration, saved, pending = start, start if ckpt is not None else None, None
     saved_state_moved_on = False  # async stop: the RNG and normalisers have seen one more rollout
@@ -341,7 +415,7 @@ def _train(cfg: PPOConfig, run_dir: Path, envs: gym.vector.VectorEnv, ckpt: dict
 
     def finish(it: int, rollout, update: tuple[dict, float], t_iteration: float, steps: int) -> bool:
         """Iteration ``it``'s log row, checkpoint and callback; False: stop."""
-        nonlocal saved
+        nonlocal saved, stop
         losses, update_s = update
         t_done = time.perf_counter()
         row = {"iteration": it, "env_steps": steps, **rollout.episodes, **losses,
@@ -351,6 +425,10 @@ def _train(cfg: PPOConfig, run_dir: Path, envs: gym.vector.VectorEnv, ckpt: dict
         if cfg.checkpoint_every and it % cfg.checkpoint_every == 0:
             checkpoint(it)
             saved = it
+        elif cfg.checkpoint_every and not cfg.async_update:  # a Ctrl-C before the next checkpoint keeps this
+            since_reset.append(rollout.actions)
+            stop = {"iteration": it, "env_steps": steps, "episode_keys": list(collector.episodes.keys),
+                    "learner": copy.deepcopy(learner.state_dict())}
         return callback is None or callback(it, row) is not False
 
     try:
@@ -377,6 +455,10 @@ def _train(cfg: PPOConfig, run_dir: Path, envs: gym.vector.VectorEnv, ckpt: dict
             if background is not None:
                 learner.freeze_acting()
     except KeyboardInterrupt:
+        if stop is not None and stop["iteration"] > (saved or 0):
+            with ignore_interrupts():
+                _save_stop(run_dir, cfg, stop, learner, reset_at, since_reset)
+            saved = stop["iteration"]
         how = (f"continue from its checkpoint of iteration {saved}: exocrutch train --resume {run_dir}"
                if saved is not None else "no checkpoint was written yet, so there is nothing to resume")
         raise TrainingInterrupted(f"training stopped in iteration {iteration} of {cfg.total_iterations}; "

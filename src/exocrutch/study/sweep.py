@@ -36,12 +36,16 @@ from typing import Any, Callable
 #: Table IV (+ the baseline without the crutch term)
 PAPER_WEIGHTS = (0.0, 1.0e4, 2.0e4, 3.0e4, 4.0e4)
 PAPER_SEEDS = (0, 1, 2, 3, 4)
+#: the command line's grid for every preset but ``paper``: the baseline and agent 1, one seed (two runs, about
+#: 15 minutes on 2 cores with ``gait_frontal``); ``--preset paper`` takes the paper's grid above
+FIRST_WEIGHTS = (0.0, 4.0e4)
+FIRST_SEEDS = (0,)
 W_KEY = "w_crutch_reaction_force"
 MANIFEST = "sweep.json"
 
 #: ``small=True``: a budget that finishes in seconds (smoke tests, CI); user overrides still win
 SMALL_BUDGET = {"total_iterations": 3, "num_envs": 1, "num_steps": 256, "minibatch_size": 64,
-                "update_epochs": 2, "checkpoint_every": 1}
+                "update_epochs": 2, "checkpoint_every": 1, "validation_episodes": 1}
 #: sweep runs draw no bar of their own (parallel bars would interleave; the sweep draws one for all), and log
 #: to TensorBoard (``tensorboard --logdir SWEEP``); both fields may change on resume
 SWEEP_DEFAULTS = {"progress_bar": False, "tensorboard": True}
@@ -49,6 +53,18 @@ SWEEP_DEFAULTS = {"progress_bar": False, "tensorboard": True}
 
 class SweepError(ValueError):
     """Bad sweep input (one-line message)."""
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """Ctrl-C: every running run kept its resume point and stopped; the message says how to go on."""
+
+    MESSAGE = "stopped; run the same command to continue"
+
+
+def default_grid(preset: str) -> tuple[tuple[float, ...], tuple[int, ...]]:
+    """The weights and seeds a sweep of ``preset`` trains when none are given: the paper's Table IV grid for
+    ``paper``, :data:`FIRST_WEIGHTS` x :data:`FIRST_SEEDS` for the others."""
+    return (PAPER_WEIGHTS, PAPER_SEEDS) if preset == "paper" else (FIRST_WEIGHTS, FIRST_SEEDS)
 
 
 def run_name(weight: float, seed: int) -> str:
@@ -132,21 +148,39 @@ def _check_model_files(env_cfg) -> None:
 # one run (executed in a worker process or a Ray task)
 # =============================================================================================
 def run_state(run_dir: Path) -> str:
-    """"done" (policy.pt), "resumable" (a checkpoint), "broken" (files, no checkpoint) or "new"."""
+    """"done" (policy.pt, and selection.json if its config asks for ``select_after_training``), "select"
+    (trained, not yet chosen), "resumable" (a checkpoint), "broken" (files, no checkpoint) or "new"."""
     run_dir = Path(run_dir)
     if (run_dir / "policy.pt").is_file():
-        return "done"
-    if any((run_dir / "checkpoints").glob("ckpt_*.pt")):
+        return "select" if _wants_selection(run_dir) else "done"
+    from exocrutch.ppo.trainer import can_resume
+
+    if can_resume(run_dir):  # a checkpoint, or the resume point of a Ctrl-C
         return "resumable"
     if run_dir.exists() and any(run_dir.iterdir()):
         return "broken"
     return "new"
 
 
+def _wants_selection(run_dir: Path) -> bool:
+    """The run's config asks ``exocrutch select`` to choose its policy and it has not been chosen yet."""
+    from exocrutch.study.selection import SELECTION_FILE, run_setting
+
+    return (not (run_dir / SELECTION_FILE).is_file() and (run_dir / "config.yaml").is_file()
+            and run_setting(run_dir, "select_after_training") is True)
+
+
+def _select(run_dir: Path) -> None:
+    """``exocrutch select RUN`` with the run's own settings, its line into the run's log."""
+    from exocrutch.study.selection import describe, select_policy
+
+    print(describe(run_dir, select_policy(run_dir, progress=False)), flush=True)
+
+
 def run_job(job: dict[str, Any], redirect: bool = True) -> dict[str, Any]:
     """Train one run, resuming if possible. Never raises: returns {"name", "status" ("done" | "skipped" |
-    "failed"), "error", "resumed", "time_s"} and writes it to logs/<name>.result.json; a crash also writes
-    ``run_dir/error.txt`` (traceback)."""
+    "stopped" (Ctrl-C: the trainer kept its resume point) | "failed"), "error", "resumed", "time_s"} and writes it
+    to logs/<name>.result.json; a crash also writes ``run_dir/error.txt`` (traceback)."""
     run_dir, log_dir = Path(job["run_dir"]), Path(job["log_dir"])
     log_dir.mkdir(parents=True, exist_ok=True)
     res: dict[str, Any] = {"name": job["name"], "status": "failed", "error": None, "resumed": False,
@@ -172,17 +206,22 @@ def run_job(job: dict[str, Any], redirect: bool = True) -> dict[str, Any]:
             res["restarted"] = True
         resume = state == "resumable"
         res["resumed"] = resume
-        train(cfg, run_dir, resume=resume, callback=_log_iteration(cfg.total_iterations))
+        if state != "select":
+            train(cfg, run_dir, resume=resume, callback=_log_iteration(cfg.total_iterations))
+        if _wants_selection(run_dir):
+            _select(run_dir)
         (run_dir / "error.txt").unlink(missing_ok=True)
         res["status"] = "done"
-    except BaseException as e:  # noqa: BLE001 - report every crash, KeyboardInterrupt included
+    except KeyboardInterrupt as e:  # Ctrl-C is no crash: the trainer kept what it trained
+        res["status"] = "stopped"
+        print(str(e) or "stopped", flush=True)
+    except BaseException:  # noqa: BLE001 - report every crash
+        e = sys.exc_info()[1]
         res["error"] = f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}".strip()
         run_dir.mkdir(parents=True, exist_ok=True)
         (run_dir / "error.txt").write_text(f"{datetime.now(timezone.utc).isoformat()}\n{traceback.format_exc()}")
         if log is not None:
             traceback.print_exc(file=log)
-        if isinstance(e, KeyboardInterrupt):
-            raise
     finally:
         if log is not None:
             sys.stdout, sys.stderr = old_out, old_err
@@ -207,7 +246,10 @@ def _write_result(log_dir: Path, res: dict) -> None:
 
 
 def _child(job: dict[str, Any]) -> None:  # multiprocessing target
-    run_job(job)
+    try:
+        run_job(job)
+    except KeyboardInterrupt:  # a Ctrl-C after run_job's own handler (writing the result): no traceback
+        pass
 
 
 # =============================================================================================
@@ -335,6 +377,7 @@ def run_sweep(spec: SweepSpec, jobs: int | None = None, ray_address: str | None 
         if res["status"] == "failed":
             echo(f"run {res['name']} failed: {res.get('error')}")
 
+    interrupted = False
     try:
         if not todo:
             pass
@@ -342,6 +385,8 @@ def run_sweep(spec: SweepSpec, jobs: int | None = None, ray_address: str | None 
             _run_ray(todo, started, finished, bar.poll)
         else:
             _run_processes(todo, jobs, started, finished, bar.poll)
+    except KeyboardInterrupt:
+        interrupted = True
     finally:
         bar.close()
         save_manifest(root, man)
@@ -349,6 +394,8 @@ def run_sweep(spec: SweepSpec, jobs: int | None = None, ray_address: str | None 
             import ray
             ray.shutdown()
     write_summary(root, man, echo)
+    if interrupted:
+        raise SweepInterrupted(SweepInterrupted.MESSAGE)
     return man
 
 
@@ -477,19 +524,49 @@ def _run_processes(todo: list[dict], jobs: int, started, finished, tick=lambda: 
                 p.join()
                 del running[name]
                 finished(_collect(job, p.exitcode))
+    except KeyboardInterrupt:
+        from exocrutch.ppo.trainer import ignore_interrupts
+
+        with ignore_interrupts():
+            _stop_children(running, finished)
+        raise
     finally:
-        for p, _ in running.values():  # interrupted: stop our own children
+        for p, _ in running.values():  # any other exit: stop our own children
             p.terminate()
             p.join(5)
 
 
-def _collect(job: dict, exitcode: int | None) -> dict:
+def _stop_children(running: dict[str, tuple[Any, dict]], finished, grace_s: float = 60.0) -> None:
+    """Ctrl-C: each child writes its run's resume point and stops (one the terminal's Ctrl-C did not reach, as
+    when only this process was signalled, is sent its own); each is recorded "stopped" (or "interrupted" if it
+    left no result), not "failed"."""
+    import signal
+
+    for p, _ in running.values():
+        p.join(1.0)
+        if p.is_alive():
+            os.kill(p.pid, signal.SIGINT)
+    for name in list(running):
+        p, job = running.pop(name)
+        p.join(grace_s)
+        if p.is_alive():
+            p.terminate()
+            p.join(5)
+        finished(_collect(job, p.exitcode, interrupted=True))
+
+
+def _collect(job: dict, exitcode: int | None, interrupted: bool = False) -> dict:
+    """A finished worker's result; one that died without one is "failed" (error.txt), or "interrupted" after a
+    Ctrl-C of the sweep (no error: the run resumes from its last checkpoint)."""
     rp = Path(job["log_dir"]) / f"{job['name']}.result.json"
     if rp.is_file():
         try:
             return json.loads(rp.read_text())
         except json.JSONDecodeError:
             pass
+    if interrupted:
+        return {"name": job["name"], "status": "interrupted", "resumed": False, "restarted": False, "time_s": None,
+                "error": None}
     res = {"name": job["name"], "status": "failed", "resumed": False, "restarted": False, "time_s": None,
            "error": f"worker process died (exit code {exitcode}) without a result"}
     run_dir = Path(job["run_dir"])
@@ -531,17 +608,25 @@ def _run_ray(todo: list[dict], started, finished, tick=lambda: None) -> None:
         refs[task.remote(job)] = job
         started(job["name"])
     pending = list(refs)
-    while pending:
-        done, pending = ray.wait(pending, num_returns=1, timeout=1.0)
-        tick()
-        for ref in done:
-            job = refs[ref]
-            try:
-                res = ray.get(ref)
-            except Exception as e:  # noqa: BLE001 - worker died, task cancelled, ...
-                res = _collect(job, None)
-                res["error"] = f"Ray task failed: {type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}"
-            finished(res)
+    try:
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1, timeout=1.0)
+            tick()
+            for ref in done:
+                job = refs[ref]
+                try:
+                    res = ray.get(ref)
+                except Exception as e:  # noqa: BLE001 - worker died, task cancelled, ...
+                    res = _collect(job, None)
+                    res["error"] = f"Ray task failed: {type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}"
+                finished(res)
+    except KeyboardInterrupt:  # ray.cancel raises KeyboardInterrupt in each task: its trainer keeps its work
+        for ref in pending:
+            ray.cancel(ref)
+        ray.wait(pending, num_returns=len(pending), timeout=60.0)
+        for ref in pending:
+            finished(_collect(refs[ref], None, interrupted=True))
+        raise
 
 
 def write_summary(root: Path, man: dict, echo: Callable[[str], None] = print) -> str:
