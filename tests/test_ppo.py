@@ -315,6 +315,49 @@ def test_resume_after_interrupt_equals_uninterrupted(ref_run, tmp_path):
     assert torch.equal(weights(run), weights(ref_run))
 
 
+def stop_at(*iterations):
+    """A callback that raises KeyboardInterrupt (Ctrl-C) after the first of ``iterations`` it meets, once each."""
+    left = list(iterations)
+
+    def interrupt(it, row):
+        if left and it == left[0]:
+            left.pop(0)
+            raise KeyboardInterrupt
+    return interrupt
+
+
+def test_ctrl_c_before_the_first_checkpoint_keeps_the_iterations_and_resumes_exactly(tmp_path):
+    """checkpoint_every=4: a Ctrl-C after iteration 1, and again after iteration 3 of the resumed run, each
+    leave a resume point (checkpoints/stopped.pt) and the run ends equal to an uninterrupted one."""
+    cfg = small_cfg(checkpoint_every=4)
+    train(cfg, tmp_path / "whole")
+    run = tmp_path / "run"
+    with pytest.raises(KeyboardInterrupt, match="stopped in iteration 1 of 6.*checkpoint of iteration 1"):
+        train(cfg, run, callback=stop_at(1))
+    assert sorted(p.name for p in (run / "checkpoints").iterdir()) == ["stopped.pt"]
+    with pytest.raises(KeyboardInterrupt, match="checkpoint of iteration 3"):
+        train(cfg, run, resume=True, callback=stop_at(3))
+    train(cfg, run, resume=True)
+    assert rows(run) == rows(tmp_path / "whole")
+    assert torch.equal(weights(run), weights(tmp_path / "whole"))
+    assert sorted(p.name for p in (run / "checkpoints").iterdir()) == ["ckpt_00000004.pt", "ckpt_00000006.pt"]
+
+
+def test_ctrl_c_resume_is_exact_on_the_exocrutch_env(tmp_path):
+    """The same on the batched ExoCrutch env with the walking preset (reference gait, random reset phases,
+    falls and autoresets within the rollouts): the resumed run's log and weights equal the uninterrupted one's."""
+    cfg = small_cfg(env_id="ExoCrutch-v0", vec_env_fn="exocrutch.envs.vector:from_ppo_config", num_steps=48,
+                    env_kwargs={"preset": "gait_frontal", "max_episode_steps": 40}, total_iterations=3,
+                    checkpoint_every=3, minibatch_size=48, update_epochs=1)
+    train(cfg, tmp_path / "whole")
+    assert int(float(rows(tmp_path / "whole")[0]["episodes"])) > 0  # episodes ended (and reset) within a rollout
+    with pytest.raises(KeyboardInterrupt):
+        train(cfg, tmp_path / "run", callback=stop_at(2))
+    train(cfg, tmp_path / "run", resume=True)
+    assert rows(tmp_path / "run") == rows(tmp_path / "whole")
+    assert torch.equal(weights(tmp_path / "run"), weights(tmp_path / "whole"))
+
+
 def test_resume_with_longer_total_equals_uninterrupted(ref_run, tmp_path):
     run = tmp_path / "run"
     train(small_cfg(total_iterations=4), run)
@@ -408,6 +451,21 @@ def test_onnx_matches_torch_policy(ref_run, tmp_path):
     assert policy.act(obs[0]).shape == (1,)
 
 
+
+def test_onnx_policy_takes_the_env_observations_as_they_come(ref_run, tmp_path):
+    """The env's observations are float64; the graph's input is float32: OnnxPolicy casts, one or a batch."""
+    from exocrutch.ppo import OnnxPolicy
+
+    onnx = OnnxPolicy(export_command(ref_run, tmp_path / "policy.onnx"))
+    policy = load_policy(ref_run)
+    env = gym.make("Pendulum-v1")
+    obs, _ = env.reset(seed=0)
+    assert obs.dtype == np.float32 and np.asarray(obs, np.float64).dtype == np.float64
+    obs64 = np.random.default_rng(2).normal(size=(5, 3))  # float64, as ExoCrutch-v0 gives
+    np.testing.assert_allclose(onnx(obs64), policy.act(obs64, deterministic=True), rtol=0, atol=1e-5)
+    assert onnx(obs64[0]).shape == (1,) and onnx(obs64).shape == (5, 1) and onnx(obs64).dtype == np.float32
+
+
 # ----------------------------------------------------------------------------------------------
 # bad input -> one-line errors, run folder untouched
 # ----------------------------------------------------------------------------------------------
@@ -416,7 +474,8 @@ def test_onnx_matches_torch_policy(ref_run, tmp_path):
     ({"gamma": 1.5}, ["gamma", "1.5", "[0, 1]"]),
     ({"update_impl": "jax"}, ["update_impl", "'fused'", "'autograd'"]),
     ({"update_impl": "torch_fused"}, ["update_impl", "'fused'", "'autograd'"]),  # retired
-    ({"hidden_sizes": [16, 8]}, ["update_impl='fused'", "one hidden layer", "update_impl='autograd'"]),
+    ({"hidden_sizes": [16, 8], "update_impl": "fused"}, ["update_impl='fused'", "one hidden layer",
+                                                         "update_impl='autograd'"]),
     ({"num_envs": 0}, ["num_envs", ">= 1"]),
     ({"hidden_sizes": []}, ["hidden_sizes"]),
     ({"minibatch_size": 1000}, ["minibatch_size", "128"]),
@@ -428,6 +487,15 @@ def test_bad_values(kw, words):
         small_cfg(**kw)
     msg = str(e.value)
     assert "\n" not in msg and all(w in msg for w in words), msg
+
+
+def test_the_update_fits_the_network_unless_one_is_asked_for(tmp_path):
+    """CleanRL's MuJoCo network (two hidden layers of 64) trains as given: the default update_impl "auto" is the
+    fused update for one hidden layer (Table III) and autograd for more."""
+    assert small_cfg().update_impl == "fused" and small_cfg(hidden_sizes=[64, 64]).update_impl == "autograd"
+    assert small_cfg(hidden_sizes=[64], update_impl="autograd").update_impl == "autograd"
+    train(small_cfg(hidden_sizes=[64, 64], total_iterations=1), tmp_path / "run")
+    assert load_policy(tmp_path / "run").spec.hidden_sizes == (64, 64)
 
 
 def test_unknown_field_and_overrides():

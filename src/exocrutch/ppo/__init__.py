@@ -6,7 +6,7 @@
 """
 
 from .config import CheckpointError, ConfigError, PPOConfig, parse_overrides
-from .export import export_onnx
+from .export import OnnxPolicy, export_onnx
 from .learner import entropy_coef
 from .policy import Policy, checkpoint_policy, load_policy
 from .rollout import compute_gae
@@ -25,5 +25,6 @@ def preset_path(name: str):
 
 
 __all__ = ["PPOConfig", "ConfigError", "CheckpointError", "train", "load_policy", "checkpoint_policy", "Policy", "export_onnx",
+           "OnnxPolicy",
            "make_vec_env", "compute_gae", "entropy_coef", "parse_overrides", "preset_path", "TIMING_COLUMNS",
            "TrainingInterrupted"]

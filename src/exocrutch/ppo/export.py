@@ -65,3 +65,20 @@ def export_onnx(policy_path: str | Path, onnx_path: str | Path, check: bool = Tr
         if not err <= 1e-4:
             raise RuntimeError(f"ONNX check failed: max |onnx - torch| = {err:.3g}")
     return onnx_path
+
+
+class OnnxPolicy:
+    """An exported ``policy.onnx`` in onnxruntime, called as the env's observations come: ``OnnxPolicy(path)(obs)``
+    takes one observation or a batch, in any float dtype (the env's float64 is cast to the graph's float32 input),
+    and returns the deterministic action(s), float32."""
+
+    def __init__(self, path: str | Path):
+        import onnxruntime as ort
+
+        self.session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+
+    def __call__(self, obs) -> np.ndarray:
+        x = np.asarray(obs, dtype=np.float32)
+        action, _ = self.session.run(None, {"obs": x[None] if x.ndim == 1 else x})
+        return action[0] if x.ndim == 1 else action
+
