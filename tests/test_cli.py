@@ -304,3 +304,90 @@ def test_table_plot_report_take_a_single_run_folder(sweep, tmp_path, capsys):
     assert code == 0, err
     page = (tmp_path / "r.html").read_text()
     assert "With n = 1" in page and "Iterations" in page
+
+
+def test_sweep_runs_select_when_its_preset_asks(sweep):
+    """The default preset (gait_frontal) asks for `select` after training: `sweep` then `table` is the pipeline."""
+    import json
+
+    root, _ = sweep
+    sel = json.loads((root / "w0-s0" / "selection.json").read_text())
+    assert sel["rule_name"] == "steadiest" and len(sel["validation_seeds"]) == 1  # the preset's rule, --small's 1
+    assert "validation episodes" in (root / "logs" / "w0-s0.log").read_text()
+
+
+def test_help_texts_show_real_defaults(capsys):
+    """Defaults a user can read (no internal names), every environment preset listed from envs.config.PRESETS."""
+    from exocrutch.envs.config import PRESETS
+
+    _, sweep_help, _ = cli(["sweep", "--help"], capsys)
+    text = " ".join(sweep_help.replace("│", " ").split())
+    assert "study.PAPER" not in text and "default: 0,40000" in text and "default: gait_frontal" in text
+    assert "environment preset (" + " | ".join(PRESETS) + ")" in text
+    _, select_help, _ = cli(["select", "--help"], capsys)
+    text = " ".join(select_help.replace("│", " ").split())
+    assert "default: the run's validation_episodes" in text and "default: the run's selection_rule" in text
+    _, train_help, _ = cli(["train", "--help"], capsys)
+    assert "default: gait_frontal" in " ".join(train_help.replace("│", " ").split())
+
+
+def test_ctrl_c_stops_a_sweep_cleanly_and_the_same_command_continues(tmp_path):
+    """Ctrl-C (SIGINT to the terminal's process group) during a sweep's first iterations: one line saying how to
+    go on, no worker traceback, the run "stopped" with its resume point (not "failed", no error.txt); the same
+    command then finishes it."""
+    import json
+    import signal
+    import time
+
+    root = tmp_path / "sweep"
+    cmd = [sys.executable, "-m", "exocrutch.cli", "sweep", str(root), "--weights", "0", "--jobs", "1", *TINY,
+           "--set", "num_envs=1", "--set", "total_iterations=12", "--set", "checkpoint_every=10",
+           "--set", "select_after_training=false"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    progress = root / "w0-s0" / "progress.csv"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not (progress.is_file() and len(progress.read_text().splitlines()) > 2):
+        time.sleep(0.05)
+    os.killpg(p.pid, signal.SIGINT)
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    assert "stopped; run the same command to continue" in err and "Traceback" not in out + err, err
+    man = json.loads((root / "sweep.json").read_text())
+    assert [r["status"] for r in man["runs"]] == ["stopped"]
+    assert not (root / "w0-s0" / "error.txt").exists()
+    assert (root / "w0-s0" / "checkpoints" / "stopped.pt").is_file()
+    assert "stopped in iteration" in (root / "logs" / "w0-s0.log").read_text()
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert [r["status"] for r in json.loads((root / "sweep.json").read_text())["runs"]] == ["done"]
+
+
+def test_evaluate_writes_beside_a_committed_evaluation(sweep, tmp_path, capsys):
+    """A run whose evaluation.json git tracks (results/...) keeps it: evaluate writes evaluation.local.json beside
+    it; --overwrite replaces the committed file."""
+    import shutil
+
+    root, _ = sweep
+    run = tmp_path / "repo" / "run"
+    shutil.copytree(root / "w0-s0", run, ignore=shutil.ignore_patterns("checkpoints", "tb"))
+    assert cli(["evaluate", run, "--episodes", "1", "--steps", "20"], capsys)[0] == 0
+    git = ["git", "-c", "user.name=t", "-c", "user.email=t@t", "-C", str(run.parent)]
+    subprocess.run(git + ["init", "-q"], check=True)
+    subprocess.run(git + ["add", "run/evaluation.json"], check=True)
+    subprocess.run(git + ["commit", "-q", "-m", "results"], check=True)
+    committed = (run / "evaluation.json").read_bytes()
+    code, out, err = cli(["evaluate", run, "--episodes", "1", "--steps", "30"], capsys)
+    assert code == 0, err
+    assert "evaluation.local.json (beside the committed evaluation.json" in out
+    assert (run / "evaluation.json").read_bytes() == committed and (run / "evaluation.local.csv").is_file()
+    assert cli(["evaluate", run, "--episodes", "1", "--steps", "30", "--overwrite"], capsys)[0] == 0
+    assert (run / "evaluation.json").read_bytes() != committed
+
+
+def test_mujoco_gl_glfw_without_a_display_says_what_to_do(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "PYOPENGL_PLATFORM")}
+    r = subprocess.run([sys.executable, "-m", "exocrutch.cli", "model", "--stand-seconds", "0", "--image",
+                        str(tmp_path / "m.png")], capture_output=True, text=True, env={**env, "MUJOCO_GL": "glfw"})
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert "MUJOCO_GL=glfw cannot render here" in r.stderr and "unset MUJOCO_GL" in r.stderr
+    assert "MUJOCO_GL=egl" in r.stderr and not (tmp_path / "m.png").exists()

@@ -109,4 +109,8 @@ def gl_context(width: int, height: int) -> tuple[str, object]:
             continue
         _picked = name
         return name, context
+    if requested:  # the user's choice failed: setting MUJOCO_GL again would not help
+        raise RenderError(f"MUJOCO_GL={requested} cannot render here ({'; '.join(errors)}); unset MUJOCO_GL (exocrutch "
+                          "then picks egl or osmesa) or set MUJOCO_GL=egl" + ("" if requested != "glfw" else
+                                                                              " (glfw needs a display)"))
     raise RenderError(f"no OpenGL backend for rendering ({'; '.join(errors)}); {INSTALL_HINT}, or set MUJOCO_GL")

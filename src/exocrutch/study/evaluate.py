@@ -29,7 +29,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from exocrutch import EPISODE_STEPS, EVALUATION_CRUTCH_WEIGHT
-from exocrutch.envs.config import EnvConfig
+from exocrutch.envs.config import NOMINAL_WORLD, EnvConfig
 from exocrutch.envs.rewards import r_crutch_reaction_force
 
 from .gaitanalysis import GaitCriteria, analyse, mean_or_nan, summarise
@@ -359,7 +359,9 @@ def make_eval_env(run_dir: Path, max_steps: int = EPISODE_STEPS, **render_kwargs
         check_trusted({"env_id": env_id}, Path(run_dir) / "config.yaml", "evaluation opens registered ids only")
     except ConfigError as e:
         raise EvaluationError(str(e)) from None
+    # the nominal world: a run trained with randomisation (rand_*, kicks) is evaluated as every other run
     kwargs = dict(cfg.get("env_kwargs") or {})
+    kwargs.update({k: v for k, v in NOMINAL_WORLD.items() if k in kwargs})
     kwargs.update(render_kwargs)
     try:
         env = gym.make(env_id, max_episode_steps=max_steps, disable_env_checker=True, **kwargs)
@@ -419,11 +421,31 @@ def evaluate_run(run_dir: str | Path, episodes: int = 5, seeds: Iterable[int] | 
     return result
 
 
-def write_evaluation(run_dir: Path, result: dict[str, Any]) -> None:
-    """``evaluation.json`` (everything) and ``evaluation.csv`` (one row per episode, then the means)."""
+#: the stem of the files ``exocrutch evaluate`` writes beside a committed (git-tracked) evaluation.json
+LOCAL_STEM = "evaluation.local"
+
+
+def tracked_by_git(path: Path) -> bool:
+    """``path`` is a file git tracks (a committed result: ``exocrutch evaluate`` writes beside it); False outside a
+    git work tree or without git."""
+    import subprocess
+
+    path = Path(path)
+    if not path.is_file():
+        return False
+    try:
+        r = subprocess.run(["git", "ls-files", "--error-unmatch", path.name], cwd=path.parent, capture_output=True,
+                           timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return False
+    return r.returncode == 0
+
+
+def write_evaluation(run_dir: Path, result: dict[str, Any], stem: str = "evaluation") -> Path:
+    """``<stem>.json`` (everything) and ``<stem>.csv`` (one row per episode, then the means); returns the JSON."""
     per_ep, summary = result["episodes"], result["metrics"]
-    (run_dir / "evaluation.json").write_text(json.dumps(_jsonable(result), indent=2))
-    with (run_dir / "evaluation.csv").open("w", newline="") as f:
+    (run_dir / f"{stem}.json").write_text(json.dumps(_jsonable(result), indent=2))
+    with (run_dir / f"{stem}.csv").open("w", newline="") as f:
         cols = ["episode"] + list(per_ep[0].keys())
         w = csv.DictWriter(f, fieldnames=cols)
         w.writeheader()
@@ -433,6 +455,7 @@ def write_evaluation(run_dir: Path, result: dict[str, Any]) -> None:
                                           for k in per_ep[0] if k != "seed"},
                     "pattern": result["gait"]["pattern"], "crutch_gait": summary.get("crutch_gait_rate", ""),
                     "gait_failed": ""})
+    return run_dir / f"{stem}.json"
 
 
 def read_evaluation(run_dir: Path) -> dict | None:

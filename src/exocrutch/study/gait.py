@@ -35,13 +35,35 @@ def loaded_supports(ga: GaitAnalysis, step: int) -> list[str]:
     return [s for s in SUPPORTS if ga.phases[s][step]]
 
 
+#: a body pixel: red above blue by this much (the skin-coloured segments; sky, floor and crutches are grey-blue)
+BODY_RED_EXCESS = 25
+#: the margin kept around the body in a strip frame, as a share of the body's height (the crutches, the shadow)
+BODY_MARGIN = 0.2
+
+
+def body_crop(frames: list[np.ndarray]) -> tuple[slice, slice]:
+    """Rows and columns of the frames that hold the body in all of them, with :data:`BODY_MARGIN` around it and
+    down to the floor: the strip shows the figure, not the sky (the whole frame if no body pixel is found)."""
+    stack = np.stack(frames).astype(np.int16)
+    mask = ((stack[..., 0] - stack[..., 2]) > BODY_RED_EXCESS).any(axis=0)
+    if not mask.any():
+        return slice(None), slice(None)
+    ys, xs = np.nonzero(mask)
+    pad = int(BODY_MARGIN * (ys.max() - ys.min()))
+    h, w = mask.shape
+    return slice(max(0, ys.min() - pad), h), slice(max(0, xs.min() - pad), min(w, xs.max() + pad + 1))
+
+
 def plot_strip(frames: list[np.ndarray], times: list[float], loaded: list[list[str]], out: Path,
                title: str = "") -> Path:
-    """Frames side by side, each titled with its time and, below it, the supports loaded at that moment."""
+    """Frames side by side, cropped to the body (:func:`body_crop`), each titled with its time and, below it, the
+    supports loaded at that moment."""
     plt = pyplot()
+    rows, cols = body_crop(frames)
+    frames = [f[rows, cols] for f in frames]
     n = len(frames)
     h, w = frames[0].shape[:2]
-    fig, axes = plt.subplots(1, n, figsize=(2.6 * n * w / h, 3.4), squeeze=False)
+    fig, axes = plt.subplots(1, n, figsize=(4.2 * n * w / h, 5.0), squeeze=False)
     for ax, frame, t, sup in zip(axes[0], frames, times, loaded):
         ax.imshow(frame)
         ax.set_xticks([])

@@ -89,8 +89,9 @@ def _grouped(sweep_dir, weights: list[float] | None = None) -> dict[float, list[
             g.setdefault(float(r["weight"]), []).append((r["seed"], prog))
     if not g:
         raise SweepError(f"{sweep_dir}: no run has a progress.csv yet")
-    # the paper's panel order: 4e4, 3e4, 2e4, 1e4 (Fig. 4), then the baseline
-    return dict(sorted(g.items(), key=lambda kv: (kv[0] == 0.0, -kv[0])))
+    # the baseline first, then the weights up (the paper's Fig. 4 runs 4e4 ... 1e4 and ends with the baseline; a
+    # reader compares each agent with the baseline, so it leads)
+    return dict(sorted(g.items()))
 
 
 def pyplot():

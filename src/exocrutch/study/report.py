@@ -7,6 +7,7 @@ import base64
 import html
 import json
 import math
+import os
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -21,7 +22,8 @@ from .table import (CRUTCH_COLUMNS, EXTRA, GAIT_COLUMNS, TABLE_V_FMT, collect, f
 CSS = """body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
 table{border-collapse:collapse;margin:1em 0;font-size:0.9em}th,td{border:1px solid #bbb;padding:4px 8px;
 text-align:right}th{background:#eee}td:first-child,th:first-child{text-align:left}img{max-width:100%}
-pre{background:#f6f6f6;padding:0.8em;overflow-x:auto;font-size:0.8em}.note{color:#555;font-size:0.9em}"""
+pre{background:#f6f6f6;padding:0.8em;overflow-x:auto;font-size:0.8em}.note{color:#555;font-size:0.9em}
+table{display:block;max-width:100%;overflow-x:auto}"""  # a wide table scrolls in its own box, the page keeps its width
 
 
 def img_tag(path: Path, alt: str) -> str:
@@ -120,7 +122,7 @@ def gait_pictures(sweep_dir: Path, gait_run: Path, render: bool, render_seconds:
     return made | ({"strip": strip} if strip.is_file() else {})
 
 
-def gait_section(sweep_dir: Path, gait_run: Path | None, pictures: dict[str, Path]) -> list[str]:
+def gait_section(sweep_dir: Path, gait_run: Path | None, pictures: dict[str, Path], out: Path) -> list[str]:
     """The report's gait analysis: how many policies walk with a crutch gait, the per-policy table, the
     thresholds, the footfall diagram, the gait-cycle angles and the annotated gait strip."""
     gait = gait_rows(collect(sweep_dir, evaluate_missing=False, progress=False))
@@ -140,7 +142,26 @@ def gait_section(sweep_dir: Path, gait_run: Path | None, pictures: dict[str, Pat
               f"<h3>Joint angles over the gait cycle ({name})</h3>", img_tag(pictures["gait_cycle"], "gait cycle")]
     if "strip" in pictures:
         parts += ["<h3>Fig. 5: gait sequence</h3>", img_tag(pictures["strip"], "gait strip")]
-    return parts
+    return parts + video_links(sweep_dir, out)
+
+
+def grid_text(man: dict) -> str:
+    """"0, 40000 × 0, 1, 2" from the manifest's grid, or from its runs when it names none (a collected folder)."""
+    runs = man.get("runs", [])
+    weights = man.get("weights") or sorted({float(r["weight"]) for r in runs})
+    seeds = man.get("seeds") or sorted({int(r["seed"]) for r in runs})
+    return f"{', '.join(f'{w:g}' for w in weights)} × {', '.join(str(s) for s in seeds)}"
+
+
+def video_links(sweep_dir: Path, out: Path) -> list[str]:
+    """Links to the sweep folder's videos (``exocrutch render``'s episode.mp4, ``exocrutch play``'s), relative to
+    the report."""
+    videos = sorted(sweep_dir.glob("*.mp4"))
+    if not videos:
+        return []
+    links = ", ".join(f"<a href='{html.escape(os.path.relpath(v, out.parent))}'>{html.escape(v.name)}</a>"
+                      for v in videos)
+    return [f"<p>Video of the policy walking: {links}.</p>"]
 
 
 def make_report(sweep_dir: str | Path, out: str | Path | None = None, evaluate_missing: bool = True,
@@ -162,6 +183,7 @@ def make_report(sweep_dir: str | Path, out: str | Path | None = None, evaluate_m
         p = Path(r["dir"]) / "config.yaml"
         if p.is_file() and label(r["weight"]) not in configs:
             configs[label(r["weight"])] = p.read_text()
+    out = Path(out) if out is not None else sweep_dir / "report.html"
     env_cfg = None
     if gait_run is not None:
         env_cfg = (read_evaluation(gait_run) or {}).get("env_config")
@@ -171,15 +193,13 @@ def make_report(sweep_dir: str | Path, out: str | Path | None = None, evaluate_m
              f"<h1>Crutch-force study: {html.escape(str(sweep_dir))}</h1>",
              f"<p class='note'>Generated {datetime.now(timezone.utc):%Y-%m-%d %H:%M UTC}. Reimplementation of Utku "
              "et al., <i>A Reinforcement Learning Based Controller to Minimize Forces on the Crutches of a "
-             "Lower-Limb Exoskeleton</i>. Weights × seeds: "
-             f"{html.escape(', '.join(f'{w:g}' for w in man.get('weights', [])))} × "
-             f"{html.escape(', '.join(str(s) for s in man.get('seeds', [])))}.</p>",
+             f"Lower-Limb Exoskeleton</i>. Weights × seeds: {html.escape(grid_text(man))}.</p>",
              "<h2>Table V: comparison of the agents</h2>",
              "<p class='note'>Deterministic policy (mean action), frozen observation normalisation; mean ± std over "
              f"seeds. Crutch cost: per step {EVALUATION_CRUTCH_WEIGHT:g} (d_r² + d_l²), the same weight for every "
              "agent (§III). Reduction: 100 (1 − cost / baseline cost), 95 % percentile bootstrap over seeds; over "
              "all policies, and over the crutch-gait policies of both groups only (see the gait analysis).</p>",
-             rows_to_html(rows), *gait_section(sweep_dir, gait_run, pictures),
+             rows_to_html(rows), *gait_section(sweep_dir, gait_run, pictures, out),
              "<h2>Fig. 4: cumulative reward during training</h2>", img_tag(fig["fig4_returns"], "Fig. 4"),
              "<h2>Crutch load during training</h2>", img_tag(fig["crutch_training"], "crutch load during training"),
              "<h2>The return, term by term</h2>", "<p class='note'>Each weighted reward term's episode sum per "
@@ -205,7 +225,6 @@ def make_report(sweep_dir: str | Path, out: str | Path | None = None, evaluate_m
                      f"<pre>{html.escape(json.dumps(env_cfg, indent=2))}</pre></details>")
     parts.append(f"<details><summary>Table V (Markdown)</summary><pre>{html.escape(md)}</pre></details>")
     parts.append("</body></html>")
-    out = Path(out) if out is not None else sweep_dir / "report.html"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text("\n".join(parts), encoding="utf-8")
     return out
