@@ -55,6 +55,18 @@ def test_zero_kick_is_the_nominal_episode_bit_for_bit():
     assert np.array_equal(ends0, ends1)
     for key in RECORDED + ("torque", "contact_load", "joint_angle"):
         assert np.array_equal(nominal[key], kicked[key]), key
+    # ... and both are the plain simulator's episode, stepped without the engine
+    from gymnasium.utils import seeding
+
+    sim = Sim(cfg, num_envs=2)
+    for i, s in enumerate(seeds):
+        sim.reset_state(i, seeding.np_random(s)[0])
+    for t in range(60):
+        a = policy.act(sim.observation())
+        sim.step(a)
+        q = sim.step_outcome(a)[1]
+        for key in RECORDED:
+            assert np.array_equal(q[key], kicked[key][t]), (key, t)
     # and a real kick does change the episode
     _, moved, _, _, _ = run_batch(policy, cfg, [Perturbation(kicks=(Kick(20, 0.0, 0.2),))] * 2, seeds, 60)
     assert not np.array_equal(nominal["y_position"], moved["y_position"])

@@ -230,6 +230,11 @@ class Perturber:
         starts = np.cumsum([0] + [size for _, size, _ in observation_layout(sim.n_act, sim.has_clock, sim.joints)])
         names = [name for name, _, _ in observation_layout(sim.n_act, sim.has_clock, sim.joints)]
         self._slices = {k: slice(starts[names.index(k)], starts[names.index(k) + 1]) for k in NOISE_SCALES}
+        # additive noise: the observation columns and their level-1 half-widths; the quaternion gets a rotation
+        additive = [k for k in NOISE_SCALES if k != "root_quaternion"]
+        self._noise_cols = np.concatenate([np.arange(self._slices[k].start, self._slices[k].stop) for k in additive])
+        self._noise_scale = np.concatenate([np.full(self._slices[k].stop - self._slices[k].start, NOISE_SCALES[k])
+                                            for k in additive])
 
     def reset(self, i: int, p: Perturbation, rng: np.random.Generator | None = None) -> None:
         """Copy ``i`` runs in world ``p`` from now (call after ``sim.reset_state(i, ...)``); ``rng`` draws its
@@ -245,26 +250,26 @@ class Perturber:
             self._history = np.concatenate(
                 [self._history, np.zeros((self.sim.n, need - self._history.shape[1], self.sim.n_act))], axis=1)
         self._history[i] = 0.0  # before its first command a motor holds the reference (zero residual)
-        self.sim._compute_derived(np.array([i]))  # the CoM inertia of the copy's own model
-        self.sim.com_before[i] = self.sim.com[i]
+        sim = self.sim  # the same state again: the derived quantities (CoM inertia) now of the copy's own model
+        sim.set_qpos_qvel(i, sim.qpos()[i].copy(), sim.qvel()[i].copy())
 
     def observe(self, obs: np.ndarray) -> np.ndarray:
-        """The observation as the sensors report it: uniform noise of ``noise_level × NOISE_SCALES``."""
+        """The observation as the sensors report it: uniform noise of ``noise_level × NOISE_SCALES`` on the joint
+        angles and velocities and the root's velocities, and the measured orientation turned by a rotation vector
+        of uniform components (half-width ``noise_level × NOISE_SCALES["root_quaternion"]`` rad)."""
         noisy = [i for i, p in enumerate(self.perturbations) if p.noise_level > 0]
         if not noisy:
             return obs
         obs = obs.copy()
-        for i in noisy:
-            level, rng = self.perturbations[i].noise_level, self._rngs[i]
-            for name, scale in NOISE_SCALES.items():
-                sl = self._slices[name]
-                noise = rng.uniform(-1.0, 1.0, sl.stop - sl.start if name != "root_quaternion" else 3)
-                if name == "root_quaternion":  # a small rotation of the measured orientation
-                    q = obs[i, sl].copy()
-                    mujoco.mju_quatIntegrate(q, level * scale * noise, 1.0)
-                    obs[i, sl] = q
-                else:
-                    obs[i, sl] += level * scale * noise
+        k = self._noise_cols.size
+        levels = np.array([self.perturbations[i].noise_level for i in noisy])[:, None]
+        u = np.stack([self._rngs[i].uniform(-1.0, 1.0, k + 3) for i in noisy])  # one draw per copy and step
+        obs[np.ix_(noisy, self._noise_cols)] += levels * self._noise_scale * u[:, :k]
+        sl, turn = self._slices["root_quaternion"], levels * NOISE_SCALES["root_quaternion"] * u[:, k:]
+        for row, i in enumerate(noisy):  # a small rotation of the measured orientation
+            q = obs[i, sl].copy()
+            mujoco.mju_quatIntegrate(q, turn[row], 1.0)
+            obs[i, sl] = q
         return obs
 
     def action(self, action: np.ndarray) -> np.ndarray:
@@ -294,3 +299,60 @@ class Perturber:
     def after_step(self) -> None:
         self.t += 1
         self.sim.xfrc = None
+
+
+# =============================================================================================
+# training randomisation (issue 30): one Perturbation drawn per episode from EnvConfig's ranges
+# =============================================================================================
+def draw(cfg, rng: np.random.Generator, episode_steps: int, dt: float) -> Perturbation:
+    """The world of one training episode: each of ``cfg``'s ``rand_*`` ranges drawn uniformly, and kicks of up to
+    ``kick_speed`` m/s in uniformly random horizontal directions, ``kick_interval`` s apart, over the episode's
+    ``episode_steps`` control steps of ``dt`` s. Ranges that are off are not drawn, so they take nothing from
+    ``rng``."""
+    values = {}
+    for name, field_name in (("person_mass", "rand_person_mass"), ("friction", "rand_friction"),
+                             ("slope_deg", "rand_slope_deg"), ("motor_strength", "rand_motor_strength")):
+        r = getattr(cfg, field_name)
+        if r is not None:
+            values[name] = float(rng.uniform(*r))
+    if cfg.rand_latency_steps > 0:
+        values["latency_steps"] = int(rng.integers(0, cfg.rand_latency_steps + 1))
+    if cfg.rand_noise_level > 0:
+        values["noise_level"] = float(rng.uniform(0.0, cfg.rand_noise_level))
+    if cfg.kick_speed > 0:
+        values["kicks"] = _random_kicks(cfg, rng, episode_steps, dt)
+    return Perturbation(**values)
+
+
+def _random_kicks(cfg, rng: np.random.Generator, episode_steps: int, dt: float) -> tuple[Kick, ...]:
+    kicks, t = [], float(rng.uniform(*cfg.kick_interval))
+    while t < episode_steps * dt:
+        speed, angle = rng.uniform(0.0, cfg.kick_speed), rng.uniform(0.0, 2 * np.pi)
+        kicks.append(Kick(int(round(t / dt)), float(speed * np.cos(angle)), float(speed * np.sin(angle))))
+        t += float(rng.uniform(*cfg.kick_interval))
+    return tuple(kicks)
+
+
+class Randomiser:
+    """A :class:`Perturber` whose copies get a fresh :func:`draw` at every reset: the env's varied world.
+    ``step`` applies the latency, kicks and pushes around ``sim.step``; ``observe`` adds the sensor noise."""
+
+    def __init__(self, sim: Sim, episode_steps: int):
+        self.perturber = Perturber(sim)
+        self.episode_steps = int(episode_steps)
+
+    def reset(self, i: int, rng: np.random.Generator) -> None:
+        """Copy ``i`` was just reset with ``rng``: draw its world from the same generator."""
+        sim = self.perturber.sim
+        self.perturber.reset(i, draw(sim.cfg, rng, self.episode_steps, sim.dt), rng)
+
+    def step(self, action: np.ndarray) -> np.ndarray:
+        """``sim.step`` with the motors receiving the (late) actions; returns its unstable flags."""
+        late = self.perturber.action(action)
+        self.perturber.before_step()
+        unstable = self.perturber.sim.step(late)
+        self.perturber.after_step()
+        return unstable
+
+    def observe(self, obs: np.ndarray) -> np.ndarray:
+        return self.perturber.observe(obs)

@@ -537,7 +537,8 @@ def stress(target: str | Path, families: Sequence[str] | None = None, episodes: 
         if not results:
             raise StressError(f"{target}: no run has a stress.json yet (run the suite first)")
         write_sweep(folder or target, runs, results, pictures=pictures)
-        return {"wall_seconds": 0.0, "runs": results, "out_dir": folder or target}
+        wall = float(next(iter(results.values())).get("wall_seconds") or 0.0)  # of the run that made them
+        return {"wall_seconds": wall, "runs": results, "out_dir": folder or target}
     t0 = time.perf_counter()
     records = stress_runs(runs, conds, episodes, seed, jobs, progress)
     wall = time.perf_counter() - t0
