@@ -10,6 +10,7 @@ from gymnasium.vector.utils import batch_space
 from exocrutch import EPISODE_STEPS
 from exocrutch.envs.config import EnvConfig
 from exocrutch.envs.core import Sim
+from exocrutch.envs.perturb import Randomiser
 
 
 class ExoCrutchVectorEnv(VectorEnv):
@@ -46,6 +47,8 @@ class ExoCrutchVectorEnv(VectorEnv):
         if max_episode_steps < 1:
             raise ValueError(f"max_episode_steps={max_episode_steps} must be >= 1")
         self.max_episode_steps = int(max_episode_steps)
+        # a varied world (rand_* ranges, kicks): each copy's drawn again at every reset of that copy
+        self.randomiser = Randomiser(self.sim, self.max_episode_steps) if self.config.randomised else None
         self.single_action_space = spaces.Box(-1.0, 1.0, (self.sim.n_act,), np.float32)
         self.single_observation_space = spaces.Box(-np.inf, np.inf, (self.sim.obs_dim,), np.float64)
         self.action_space = batch_space(self.single_action_space, num_envs)
@@ -57,6 +60,8 @@ class ExoCrutchVectorEnv(VectorEnv):
     def _reset_envs(self, which):
         for i in which:
             self.sim.reset_state(int(i), self._rngs[int(i)])
+            if self.randomiser is not None:
+                self.randomiser.reset(int(i), self._rngs[int(i)])
         self._elapsed[which] = 0
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
@@ -71,14 +76,18 @@ class ExoCrutchVectorEnv(VectorEnv):
         self._reset_envs(np.arange(self.num_envs))
         self._needs_reset[:] = False
         quantities = self.sim.quantities()
-        return self.sim.observation(), quantities
+        return self._observation(), quantities
+
+    def _observation(self) -> np.ndarray:
+        obs = self.sim.observation()
+        return obs if self.randomiser is None else self.randomiser.observe(obs)
 
     def step(self, actions):
         a = np.asarray(actions, dtype=np.float64)
         if a.shape != self.action_space.shape:
             raise ValueError(f"actions have shape {a.shape}; expected {self.action_space.shape}")
         pending = np.flatnonzero(self._needs_reset)  # next-step mode: these envs only reset this step
-        unstable = self.sim.step(a)
+        unstable = self.sim.step(a) if self.randomiser is None else self.randomiser.step(a)
         terms, quantities, healthy = self.sim.step_outcome(a)
         for v in terms.values():
             v[unstable] = 0.0
@@ -91,21 +100,21 @@ class ExoCrutchVectorEnv(VectorEnv):
         info["unstable"] = unstable
         done = terminated | truncated
         if self.autoreset_mode == AutoresetMode.SAME_STEP:
-            obs = self.sim.observation()
+            obs = self._observation()
             if done.any():
                 # the info above already describes the final step; Gymnasium's vector envs also give it here
                 info["final_info"] = dict(info)
                 info["final_obs"] = obs.copy()
                 info["_final_obs"] = done.copy()
                 self._reset_envs(np.flatnonzero(done))
-                obs = self.sim.observation()
+                obs = self._observation()
         else:
             if len(pending):
                 self._reset_envs(pending)
                 reward[pending] = 0.0
                 terminated[pending] = truncated[pending] = False
                 done[pending] = False
-            obs = self.sim.observation()
+            obs = self._observation()
             self._needs_reset = done
         return obs, reward, terminated, truncated, info
 

@@ -361,7 +361,8 @@ def make_eval_env(run_dir: Path, max_steps: int = EPISODE_STEPS, **render_kwargs
         raise EvaluationError(str(e)) from None
     # the nominal world: a run trained with randomisation (rand_*, kicks) is evaluated as every other run
     kwargs = dict(cfg.get("env_kwargs") or {})
-    kwargs.update({k: v for k, v in NOMINAL_WORLD.items() if k in kwargs})
+    if env_id == "ExoCrutch-v0" or set(NOMINAL_WORLD) & set(kwargs):  # its preset may randomise, too
+        kwargs.update(NOMINAL_WORLD)
     kwargs.update(render_kwargs)
     try:
         env = gym.make(env_id, max_episode_steps=max_steps, disable_env_checker=True, **kwargs)

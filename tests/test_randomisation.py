@@ -1,0 +1,105 @@
+"""Training in a varied world (issue 30): per-episode randomisation drawn from the seed, applied by envs.perturb."""
+
+import numpy as np
+import pytest
+
+from exocrutch.envs import ExoCrutchEnv, ExoCrutchVectorEnv
+from exocrutch.envs.config import NOMINAL_WORLD, PRESETS, EnvConfig, EnvConfigError
+from exocrutch.envs.perturb import draw
+
+WORLD = dict(rand_person_mass=(0.8, 1.2), rand_friction=(0.5, 1.0), rand_slope_deg=(-4.0, 4.0),
+             rand_motor_strength=(0.9, 1.1), rand_latency_steps=2, rand_noise_level=1.0, kick_speed=0.3)
+
+
+def test_only_the_robust_preset_randomises():
+    assert [p for p in PRESETS if EnvConfig.from_preset(p).randomised] == ["gait_robust"]
+    assert not EnvConfig.from_preset("gait_robust", **NOMINAL_WORLD).randomised
+
+
+def test_draw_respects_the_ranges_and_takes_nothing_when_off():
+    cfg = EnvConfig.from_preset("tuned", **WORLD)
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        p = draw(cfg, rng, episode_steps=2000, dt=0.01)
+        assert 0.8 <= p.person_mass <= 1.2 and 0.5 <= p.friction <= 1.0 and -4 <= p.slope_deg <= 4
+        assert 0.9 <= p.motor_strength <= 1.1 and p.latency_steps in (0, 1, 2) and 0 <= p.noise_level <= 1
+        steps = [k.step for k in p.kicks]
+        gaps = np.diff([0] + steps) * 0.01
+        assert len(steps) >= 3 and np.all(gaps >= 3.0 - 0.01) and np.all(gaps <= 5.0 + 0.01) and steps[-1] < 2000
+        assert all(np.hypot(k.vx, k.vy) <= 0.3 + 1e-12 for k in p.kicks)
+    off = np.random.default_rng(1)
+    before = off.bit_generator.state
+    assert draw(EnvConfig.from_preset("tuned"), off, 2000, 0.01) == draw.__globals__["Perturbation"]()
+    assert off.bit_generator.state == before
+
+
+def test_the_world_follows_the_seed_and_differs_between_copies():
+    def run(seed):
+        env = ExoCrutchVectorEnv(num_envs=3, preset="tuned", **WORLD)
+        obs, _ = env.reset(seed=seed)
+        for _ in range(20):
+            obs, *_ = env.step(np.zeros((3, env.single_action_space.shape[0])))
+        return obs, env.sim.body_weights.copy()
+
+    (a, wa), (b, wb), (c, wc) = run(7), run(7), run(8)
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(wa, wb)
+    assert len(set(np.round(wa, 6))) == 3 and not np.array_equal(wa, wc)
+    nominal = ExoCrutchVectorEnv(num_envs=1, preset="tuned").sim.body_weight
+    human_share = 62.2 * 9.81 / nominal  # the subject's mass; the exoskeleton and crutches are not scaled
+    assert np.all(np.abs(wa / nominal - 1) <= 0.2 * human_share + 1e-9)
+
+
+def test_single_env_equals_vector_copy_zero_in_a_varied_world():
+    single = ExoCrutchEnv(preset="tuned", **WORLD)
+    vector = ExoCrutchVectorEnv(num_envs=2, preset="tuned", **WORLD)
+    o1, _ = single.reset(seed=3)
+    ov, _ = vector.reset(seed=3)
+    np.testing.assert_array_equal(o1, ov[0])
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        a = rng.uniform(-1, 1, (2, single.action_space.shape[0]))
+        o1, *_ = single.step(a[0])
+        ov, *_ = vector.step(a)
+    np.testing.assert_array_equal(o1, ov[0])
+
+
+def test_evaluation_runs_the_nominal_world(tmp_path):
+    import yaml
+
+    from exocrutch.study.evaluate import make_eval_env
+
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(
+        {"env_id": "ExoCrutch-v0", "env_kwargs": {"preset": "gait_robust", "kick_speed": 0.5}}))
+    env = make_eval_env(tmp_path, 10)
+    assert env.unwrapped.randomiser is None and not env.unwrapped.config.randomised
+    assert env.unwrapped.config.lateral_sway == PRESETS["gait_robust"]["lateral_sway"]  # the rest of the preset
+
+
+@pytest.mark.parametrize("kwargs, name", [({"rand_friction": (1.0, 0.5)}, "rand_friction"),
+                                          ({"rand_person_mass": (0.0, 1.2)}, "rand_person_mass"),
+                                          ({"rand_slope_deg": (-50.0, 4.0)}, "rand_slope_deg"),
+                                          ({"rand_latency_steps": 1.5}, "rand_latency_steps"),
+                                          ({"kick_speed": -0.1}, "kick_speed"),
+                                          ({"rand_noise_level": float("nan")}, "rand_noise_level")])
+def test_bad_ranges_name_the_field(kwargs, name):
+    with pytest.raises(EnvConfigError, match=name):
+        EnvConfig.from_preset("tuned", **kwargs)
+
+
+def test_init_policy_starts_from_the_saved_weights(tmp_path):
+    from exocrutch.ppo import PPOConfig, load_policy, preset_path, train
+    from exocrutch.ppo.config import ConfigError
+
+    small = dict(num_envs=2, num_steps=64, minibatch_size=64, update_epochs=1, checkpoint_every=1,
+                 tensorboard=False, progress_bar=False)
+    first = train(PPOConfig.from_yaml(preset_path("tuned"), total_iterations=1, **small), tmp_path / "a")
+    started = train(PPOConfig.from_yaml(preset_path("tuned"), total_iterations=0, init_policy=str(first),
+                                        seed=5, **small), tmp_path / "b")
+    a, b = load_policy(first), load_policy(started)
+    np.testing.assert_array_equal(a.params.numpy(), b.params.numpy())
+    obs = np.random.default_rng(0).normal(size=(4, a.spec.obs_dim))
+    np.testing.assert_array_equal(a.act(obs), b.act(obs))
+    with pytest.raises(ConfigError, match="init_policy"):  # another network shape
+        train(PPOConfig.from_yaml(preset_path("tuned"), total_iterations=1, init_policy=str(first),
+                                  hidden_sizes=[32], update_impl="autograd", **small), tmp_path / "c")
