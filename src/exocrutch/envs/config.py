@@ -174,6 +174,26 @@ class EnvConfig:
     rand_noise_level: float = 0.0  # sensor noise drawn from 0 … this level (× ``envs.perturb.NOISE_SCALES``)
     kick_speed: float = 0.0  # m/s; the whole body kicked by up to this, in a random horizontal direction
     kick_interval: tuple[float, float] = (3.0, 5.0)  # s between kicks, drawn uniformly (the first one too)
+    # --- a commanded speed, gait initiation and termination (docs/command.md; issue 31): off (None) in every
+    # preset but ``gait_command``. The command is drawn per episode from the episode's generator; the reference
+    # gait follows it (``envs.command``), eq. 6 and the velocity MAPE are taken against it, and the observation
+    # ends with it. Needs ``reference``
+    command_speeds: tuple[float, float] | None = None  # m/s: the walking speed drawn uniformly per episode
+    #: s between mid-episode changes of the command, drawn uniformly; None: one command per episode
+    command_change_interval: tuple[float, float] | None = None
+    command_stand_share: float = 0.0  # share of episodes that begin in quiet standing (the rest walking, RSI)
+    command_stop_share: float = 0.0  # share of the mid-episode changes that are "stop" (speed 0)
+    #: ((t [s], speed [m/s]), ...): a fixed command instead of the draws, for tests, evaluation and videos; the
+    #: episode begins in quiet standing, speed 0 is "stop"
+    command_schedule: tuple | None = None
+    #: m/s: the speeds at which the reference gait is solved; between them the tables are interpolated
+    command_reference_speeds: tuple = (0.15, 0.25, 0.35, 0.45)
+    #: step length L(v) = step_length·(v / desired_velocity)^β (Grieve 1968, Kuo 2001: β = 0.42, valid down to
+    #: 0.1 m/s, Wu et al. 2019), capped at ``step_length_max``, beyond which the legs cannot reach (the IK fails);
+    #: cadence does the rest
+    step_length_exponent: float = 0.42
+    step_length_max: float = 0.33  # m
+    command_acceleration: float = 0.2  # m/s²: how fast the reference follows a new speed while walking
 
     NONNEGATIVE = ("frame_skip", "arm_pd_stiffness", "arm_pd_damping", "pd_leg_stiffness", "pd_leg_damping",
                    "pd_arm_stiffness", "pd_arm_damping", "pd_action_scale", "pd_frontal_action_scale",
@@ -236,6 +256,42 @@ class EnvConfig:
         self._check_user()
         self._check_population()
         self._check_randomisation()
+        self._check_command()
+
+    @property
+    def commanded(self) -> bool:
+        """Whether the speed is commanded (``command_speeds`` or ``command_schedule`` set; docs/command.md)."""
+        return self.command_speeds is not None or self.command_schedule is not None
+
+    def _check_command(self) -> None:
+        """The command's speeds positive, finite and inside the reference's speeds; a schedule of (t, speed)."""
+        grid = self.command_reference_speeds
+        if not (isinstance(grid, (tuple, list)) and len(grid) >= 1 and all(_is_number(v) and v > 0 for v in grid)
+                and list(grid) == sorted(set(grid))):
+            raise EnvConfigError(f"command_reference_speeds={grid!r} is not allowed: it must be increasing speeds > 0")
+        object.__setattr__(self, "command_reference_speeds", tuple(float(v) for v in grid))
+        lo, hi = self.command_reference_speeds[0], self.command_reference_speeds[-1]
+        for name in ("command_stand_share", "command_stop_share"):
+            v = getattr(self, name)
+            if not 0 <= v <= 1:
+                raise EnvConfigError(f"{name}={v!r} is not allowed: it must be a share in [0, 1]")
+        for name in ("step_length_exponent", "step_length_max", "command_acceleration"):
+            _check_nonnegative(name, getattr(self, name))
+        if self.command_speeds is not None:
+            a, b = (float(v) for v in self.command_speeds)
+            if not lo <= a <= b <= hi:
+                raise EnvConfigError(f"command_speeds={self.command_speeds!r} is not allowed: it must be a range "
+                                     f"(min, max) with {lo:g} <= min <= max <= {hi:g} m/s (command_reference_speeds)")
+            object.__setattr__(self, "command_speeds", (a, b))
+        for name in ("command_change_interval",):
+            r = getattr(self, name)
+            if r is not None and not 0 < r[0] <= r[1]:
+                raise EnvConfigError(f"{name}={r!r} is not allowed: it must be a range (min, max) with 0 < min <= max")
+        if self.command_schedule is not None:
+            object.__setattr__(self, "command_schedule", check_schedule(self.command_schedule, lo, hi))
+        if self.commanded and (self.reference is None or self.population is not None):
+            raise EnvConfigError("a commanded speed (command_speeds / command_schedule) needs reference='four_point' "
+                                 "and no population")
 
     def _check_randomisation(self) -> None:
         """Each randomisation range ordered and within what the perturbation engine applies."""
@@ -314,6 +370,26 @@ class EnvConfig:
     def w_crutch_reaction_force(self) -> float:
         """The eq. 15 weight (Table IV's experiment variable)."""
         return self.scales["crutch_reaction_force"]
+
+
+def check_schedule(schedule, lo: float, hi: float) -> tuple[tuple[float, float], ...]:
+    """A command schedule ``((t, speed), ...)``: times finite, >= 0 and increasing [s], each speed 0 (stop) or in
+    ``[lo, hi]`` m/s; returned as a tuple of float pairs. EnvConfigError names the bad entry."""
+    try:
+        pairs = [(float(t), float(v)) for t, v in schedule]
+    except (TypeError, ValueError):
+        raise EnvConfigError(f"command_schedule={schedule!r} is not allowed: it must be pairs (t [s], speed [m/s])") \
+            from None
+    if not pairs:
+        raise EnvConfigError("command_schedule=() is not allowed: it needs at least one (t, speed) pair")
+    for k, (t, v) in enumerate(pairs):
+        if not (math.isfinite(t) and t >= 0 and (k == 0 or t > pairs[k - 1][0])):
+            raise EnvConfigError(f"command_schedule time {t!r} is not allowed: times must be finite, >= 0 and "
+                                 "increasing")
+        if not (v == 0 or lo <= v <= hi):
+            raise EnvConfigError(f"command_schedule speed {v!r} m/s is not allowed: it must be 0 (stop) or in "
+                                 f"[{lo:g}, {hi:g}] m/s")
+    return tuple(pairs)
 
 
 #: the fields of training randomisation; ``NOMINAL_WORLD`` sets them off (evaluation, selection, stress suite)

@@ -16,7 +16,7 @@ import numpy as np
 from mujoco import rollout as mj_rollout
 
 from exocrutch.envs.config import EnvConfig
-from exocrutch.envs.reference import build_reference, in_stance, support_places, swing_lift
+from exocrutch.envs.reference import build_reference, build_transient, in_stance, support_places, swing_lift
 from exocrutch.envs.rewards import foot_flat, reward_terms
 from exocrutch.model import (FRONTAL_JOINTS, JOINTS, SPRINGS, Indices, ModelConfig, arm_joint_names, build_model,
                              copy_model, joint_names, leg_joint_names, load_compiled, total_mass)
@@ -81,19 +81,22 @@ REFERENCE_FIELDS = ("reference", "step_length", "desired_velocity", "foot_lift",
 
 @functools.lru_cache(maxsize=CACHE_SIZE)
 def _reference(urdf: str | None, xml_file: str | None, crutch_tip_lateral: float | None, frontal_plane: bool,
-               frontal_axes: str, plan: tuple, user: tuple = (None, None, None)):
+               frontal_axes: str, plan: tuple, user: tuple = (None, None, None), kind: str = "cycle"):
     cfg = EnvConfig(urdf=urdf, xml_file=xml_file, crutch_tip_lateral=crutch_tip_lateral,
                     frontal_plane=frontal_plane, frontal_axes=frontal_axes, action_mode="pd",
                     user_height=user[0], user_mass=user[1], user_sex=user[2], **dict(zip(REFERENCE_FIELDS, plan)))
+    if kind != "cycle":  # gait initiation or termination (envs.command)
+        return build_transient(compiled_model(cfg), cfg, kind)
     return build_reference(compiled_model(cfg), cfg)
 
 
-def reference_gait(cfg: EnvConfig):
-    """The reference gait of ``cfg`` (solved once per model and plan, then cached), or None."""
+def reference_gait(cfg: EnvConfig, kind: str = "cycle"):
+    """The reference gait of ``cfg`` (solved once per model and plan, then cached), or None; ``kind``: "cycle", or
+    the transients "start" and "stop" (``reference.build_transient``)."""
     if cfg.reference is None:
         return None
     return _reference(cfg.urdf, cfg.xml_file, cfg.crutch_tip_lateral, cfg.frontal_plane, cfg.frontal_axes,
-                      tuple(getattr(cfg, f) for f in REFERENCE_FIELDS), _user(cfg))
+                      tuple(getattr(cfg, f) for f in REFERENCE_FIELDS), _user(cfg), kind)
 
 
 def load_model(cfg: EnvConfig) -> mujoco.MjModel:
@@ -133,7 +136,8 @@ OBSERVED_BODIES = ("Pelvis", "thigh_r", "shank_r", "foot_r", "thigh_l", "shank_l
 
 
 def observation_layout(n_act: int, gait_clock: bool = False,
-                       joints: tuple[str, ...] = tuple(JOINTS), user: bool = False) -> list[tuple[str, int, str]]:
+                       joints: tuple[str, ...] = tuple(JOINTS), user: bool = False,
+                       command: bool = False) -> list[tuple[str, int, str]]:
     """(name, size, units) of each observation slice, in order (§II-C, plus root height and linear velocity,
     and the gait clock with a reference gait); ``joints``: the model's ``joint_names``."""
     n_bodies, n_joints = len(OBSERVED_BODIES), len(joints)
@@ -150,7 +154,9 @@ def observation_layout(n_act: int, gait_clock: bool = False,
         ("com_inertia", 10 * n_bodies, "MuJoCo cinert of " + ", ".join(OBSERVED_BODIES) + " (kg·m², kg·m, kg)"),
         ("com_velocity", 6 * n_bodies, "MuJoCo cvel of the same bodies (rad/s, m/s)"),
         ("actuator_forces", n_act, "N·m, the motor torques applied in the last step"),
-    ] + clock + ([("user", 2, "the user's stature [m] and body mass [kg / 100] (observe_user)")] if user else [])
+    ] + clock + ([("user", 2, "the user's stature [m] and body mass [kg / 100] (observe_user)")] if user else []) + (
+        [("command", 2, "the commanded speed and the speed the reference asks now [m/s] (docs/command.md)")]
+        if command else [])
 
 
 class Sim:
@@ -213,7 +219,7 @@ class Sim:
         self.has_clock = self.ref is not None and cfg.gait_clock
         self.observe_user = cfg.observe_user
         self.obs_dim = sum(size for _, size, _ in observation_layout(self.n_act, self.has_clock, self.joints,
-                                                                      self.observe_user))
+                                                                      self.observe_user, cfg.commanded))
         self.body_weight = total_mass(m) * float(np.linalg.norm(m.opt.gravity))  # the nominal model's
         self.body_weights = np.full(self.n, self.body_weight)  # each copy's (its own model's): % BW, thresholds
         # state layout: [time, qpos, qvel, act, ...]
@@ -225,6 +231,9 @@ class Sim:
         mujoco.mj_getState(m, d, self._key_state, STATE_SPEC)
         self._derived = np.zeros((self.n, 16 * len(OBSERVED_BODIES)))
         self._init_users(cfg)
+        from exocrutch.envs.command import Commander
+
+        self.commander = Commander(self) if cfg.commanded else None  # a commanded speed (docs/command.md)
 
     # ------------------------------------------------------------------ users (a population)
     def _init_users(self, cfg: EnvConfig) -> None:
@@ -298,7 +307,9 @@ class Sim:
             self.set_user(i, int(rng.integers(len(self._bodies))))
         s = self._bodies[self.user_index[i]][2].copy()
         c = self.cfg.reset_noise_scale
-        if self.ref is not None:
+        if self.commander is not None:
+            self.commander.reset(i, s, rng)
+        elif self.ref is not None:
             self._reference_state(i, s, rng)
         else:
             s[self.q0 + self.idx.joint_qpos] += rng.uniform(-c, c, len(self.idx.joint_qpos))
@@ -326,7 +337,9 @@ class Sim:
         """Joint-angle targets of the PD motors: the standing pose, or the reference gait one control step
         ahead, plus ``pd_action_scale`` (legs: ``pd_leg_action_scale``) rad per unit of the (clipped) action."""
         base = self._target0 if len(self._bodies) == 1 else np.stack([b[3] for b in self._bodies])[self.user_index]
-        if self.ref is not None:
+        if self.commander is not None:
+            base = self.commander.reference("joints_at", self.phase + self.commander.rate())[:, self._ref_cols]
+        elif self.ref is not None:
             base = self._per_body(self.phase + self.dt / self.ref.period, "joints_at")[:, self._ref_cols]
         return base + self._action_scale * action
 
@@ -353,7 +366,9 @@ class Sim:
                                   nstep=self.cfg.frame_skip, initial_warmstart=self._warm, state=self._out,
                                   sensordata=self._sens)
         self.state[:] = self._out[:, -1]
-        if self.ref is not None:
+        if self.commander is not None:
+            self.commander.advance()
+        elif self.ref is not None:
             self.phase = (self.phase + self.dt / self.ref.period) % 1.0
         # MuJoCo resets a diverging simulation to qpos0 (time 0): a clock that did not advance flags it
         unstable = ~np.isfinite(self.state).all(axis=1) | (self.state[:, 0] < t0 + 0.5 * self.dt)
@@ -401,6 +416,7 @@ class Sim:
             qp[:, 3:7], qp[:, 2:3], qp[:, i.joint_qpos], qp[:, i.spring_qpos],
             qv[:, 0:3], qv[:, 3:6], qv[:, i.joint_qvel], qv[:, i.spring_qvel],
             self._derived, self.torque, *self._clock(), *([self._user_obs] if self.observe_user else []),
+            *([] if self.commander is None else [self.commander.observation()]),
         ], axis=1)
         return np.nan_to_num(obs, nan=0.0, posinf=1e6, neginf=-1e6).astype(np.float64)
 
@@ -416,18 +432,20 @@ class Sim:
             zero = np.zeros(self.n)
             return {"phase": zero, "imitation_error": zero, "end_effector_error": zero, "support_match": zero,
                     "foot_support_match": zero, "foot_slip_speed": zero, "swing_clearance_shortfall": zero}
-        q_ref = self._per_body(self.phase, "joints_at")
+        c = self.commander
+        q_ref = self._per_body(self.phase, "joints_at") if c is None else c.reference("joints_at", self.phase)
         error = np.mean((qp[:, self.idx.joint_qpos] - q_ref) ** 2, axis=1)
-        places = np.sum((self.support_places - self._per_body(self.phase, "points_at")) ** 2, axis=2).mean(axis=1)
+        p_ref = self._per_body(self.phase, "points_at") if c is None else c.reference("points_at", self.phase)
+        places = np.sum((self.support_places - p_ref) ** 2, axis=2).mean(axis=1)
         threshold = self.cfg.support_load_bw * self.body_weights[:, None]
         loads = np.stack([forces[:, 0:4].sum(1), forces[:, 4:8].sum(1), forces[:, 8], forces[:, 9]], axis=1)
-        stance = in_stance(self.phase)  # planted: above the stance threshold; in swing: below the unloaded one
+        stance = in_stance(self.phase) if c is None else c.stance(self.phase)  # planted: above the stance threshold; in swing: below the unloaded one
         planted = loads > self.cfg.support_stance_bw * self.body_weights[:, None]
         on_schedule = np.where(stance, planted, loads <= threshold)  # (N, 4) in SUPPORTS order: feet first
         # floor speed of the foot spheres that are pressed down (legged_gym's feet slip)
         pressed = forces[:, :8] > threshold
         speed = np.linalg.norm(self.foot_sphere_xy - self.foot_sphere_xy_before, axis=2) / self.dt
-        wanted = self.cfg.swing_clearance * swing_lift(self.phase)[:, :2]  # the feet: SUPPORTS' first two
+        wanted = self.cfg.swing_clearance * (swing_lift(self.phase) if c is None else c.lift(self.phase))[:, :2]  # the feet: SUPPORTS' first two
         # a foot on the floor sinks a few mm into its springs: heights below 0 count as 0 (no shortfall in stance)
         shortfall = np.maximum(wanted - np.maximum(self.sole_height, 0.0), 0.0).sum(axis=1)
         return {"phase": self.phase.copy(), "imitation_error": error, "end_effector_error": places,
@@ -447,6 +465,9 @@ class Sim:
         crutch_force = forces[:, -2:]
         quantities = {
             "x_velocity": (self.com[:, 0] - self.com_before[:, 0]) / self.dt,
+            # eq. 6's target at this step: the command's (docs/command.md) or the fixed desired_velocity
+            "desired_velocity": (np.full(self.n, self.cfg.desired_velocity) if self.commander is None
+                                 else self.commander.desired_velocity()),
             "x_position": qp[:, 0],
             "y_position": qp[:, 1],
             "z_position": qp[:, 2],

@@ -156,7 +156,8 @@ class ExoCrutchEnv(gym.Env):
 
     @property
     def observation_layout(self):
-        return observation_layout(self.sim.n_act, self.sim.has_clock, self.sim.joints, self.sim.observe_user)
+        return observation_layout(self.sim.n_act, self.sim.has_clock, self.sim.joints, self.sim.observe_user,
+                                  self.config.commanded)
 
     # ------------------------------------------------------------------ the MuJoCo state
     def set_state(self, qpos, qvel) -> None:

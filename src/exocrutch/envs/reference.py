@@ -53,6 +53,9 @@ class GaitReference:
     velocity: float
     period: float
     sway: float = 0.0
+    #: False for a transient (gait initiation or termination, :func:`build_transient`): ``phase`` runs 0 … 1
+    #: inclusive, and phases outside are clamped to the ends instead of wrapping
+    periodic: bool = True
 
     def pelvis_lateral(self, phase) -> tuple[np.ndarray, np.ndarray]:
         """The pelvis' sideways place [m] and speed [m/s] at ``phase`` (N,), relative to the feet's midline."""
@@ -71,6 +74,11 @@ class GaitReference:
         return self._interpolate(self.points, phase)
 
     def _interpolate(self, table: np.ndarray, phase) -> np.ndarray:
+        if not self.periodic:
+            u = np.clip(np.asarray(phase, np.float64), 0.0, 1.0) * (len(self.phase) - 1)
+            i0 = np.minimum(np.floor(u).astype(int), len(self.phase) - 2)
+            w = (u - i0).reshape((-1,) + (1,) * (table.ndim - 1))
+            return (1 - w) * table[i0] + w * table[i0 + 1]
         k = len(self.phase)
         u = (np.asarray(phase, np.float64) % 1.0) * k
         i0 = np.floor(u).astype(int) % k
@@ -199,8 +207,9 @@ def _solve(model, data, root, targets, q, joint_qpos, joint_dof, iters: int = 60
     return q
 
 
-def build_reference(model: mujoco.MjModel, cfg, samples: int = 200) -> GaitReference:
-    """Solve the reference cycle of ``cfg`` (an ``EnvConfig``) on ``model`` (its ``stand`` keyframe)."""
+def _standing(model: mujoco.MjModel, cfg) -> tuple:
+    """The reference's standing solution: (data, joint qpos and dof addresses, the lowered root, each support's
+    place relative to it, the joint angles with every support at its mean place)."""
     data = mujoco.MjData(model)
     key = model.key("stand").id
     mujoco.mj_resetDataKeyframe(model, data, key)
@@ -227,6 +236,12 @@ def build_reference(model: mujoco.MjModel, cfg, samples: int = 200) -> GaitRefer
     root[2] -= cfg.pelvis_drop
     for s in SUPPORTS:  # targets are relative to the pelvis; the supports stay on the floor (tips: crutch_rise)
         stand[s][2] += cfg.pelvis_drop + (cfg.crutch_rise if s.startswith("crutch") else 0.0)
+    return data, joint_qpos, joint_dof, root, stand, q
+
+
+def build_reference(model: mujoco.MjModel, cfg, samples: int = 200) -> GaitReference:
+    """Solve the reference cycle of ``cfg`` (an ``EnvConfig``) on ``model`` (its ``stand`` keyframe)."""
+    data, joint_qpos, joint_dof, root, stand, q = _standing(model, cfg)
     stride = 2.0 * cfg.step_length
     period = stride / cfg.desired_velocity
     phases = np.arange(samples) / samples
@@ -237,12 +252,79 @@ def build_reference(model: mujoco.MjModel, cfg, samples: int = 200) -> GaitRefer
             q = joints[k] = _solve(model, data, root, targets, q, joint_qpos, joint_dof)
     dphase = 1.0 / samples
     vel = (np.roll(joints, -1, 0) - np.roll(joints, 1, 0)) / (2 * dphase * period)
-    points = np.zeros((samples, len(SUPPORTS), 2))
-    for k in range(samples):
+    points = _support_table(model, data, root, joints, joint_qpos)
+    return GaitReference(phase=phases, joints=joints, joint_velocities=vel, points=points, root_height=float(root[2]),
+                         root_quat=root[3:7].copy(), velocity=float(cfg.desired_velocity), period=float(period),
+                         sway=float(cfg.lateral_sway))
+
+
+def _support_table(model, data, root, joints, joint_qpos) -> np.ndarray:
+    """(K, 4, 2): ``support_places`` in each of the K poses ``joints`` with the root at ``root``."""
+    points = np.zeros((len(joints), len(SUPPORTS), 2))
+    for k in range(len(joints)):
         data.qpos[:7] = root
         data.qpos[joint_qpos] = joints[k]
         mujoco.mj_kinematics(model, data)
         points[k] = support_places(model, data)
+    return points
+
+
+# =============================================================================================
+# gait initiation and termination (docs/command.md)
+# =============================================================================================
+#: the transients: "start" from quiet standing to the cycle's phase 0, "stop" from the cycle's phase 0 to quiet
+#: standing, each one cycle long with every support swinging once, in the cycle's order
+TRANSIENTS = ("start", "stop")
+
+
+def pelvis_advance(phase, kind: str) -> tuple[np.ndarray, np.ndarray]:
+    """The pelvis' forward travel [strides] and speed [share of the cruising speed] at ``phase`` of a transient:
+    "start" accelerates evenly from rest, a(φ) = φ²/2 (speed φ), "stop" is its mirror, a(φ) = φ − φ²/2 (speed
+    1 − φ); each travels half a stride. A faster start (a smooth a(φ) = φ² − φ³/3) leaves the last foot behind the
+    legs' reach (−0.42 strides) before it swings; this one keeps every planted support within the cycle's ±0.375."""
+    p = np.asarray(phase, np.float64)
+    if kind == "start":
+        return p ** 2 / 2, p
+    if kind == "stop":
+        return p - p ** 2 / 2, 1 - p
+    raise ValueError(f"transient {kind!r} is not one of {TRANSIENTS}")
+
+
+def _transient_targets(phase: float, stand: dict, stride: float, cfg, kind: str) -> dict:
+    """Each support's place relative to the pelvis at ``phase`` of a transient: a support waits where it stands,
+    swings once in its quarter of the cycle (minimum jerk, sin² lift, as in the cycle) and waits again. Starting,
+    each support swings from its standing place to its place at the cycle's phase 0; stopping, from there to its
+    standing place beside the others; the sideways sway scales with the pelvis' speed."""
+    travel, speed = pelvis_advance(phase, kind)
+    end = pelvis_advance(1.0, kind)[0] * stride
+    dy = -lateral_sway(phase, cfg.lateral_sway) * speed
+    out = {}
+    for s in SUPPORTS:
+        cruise = _swing_path((0.0 - SWING_START[s]) % 1.0, stride, 0.0)[0]  # its offset at the cycle's phase 0
+        x0, x1 = (0.0, end + cruise) if kind == "start" else (cruise, end)
+        tau = float(np.clip((phase - SWING_START[s]) / SWING_SHARE, 0.0, 1.0))
+        lift = cfg.foot_lift if s.startswith("foot") else cfg.crutch_lift
+        x = x0 + (x1 - x0) * tau ** 3 * (10 - 15 * tau + 6 * tau ** 2)
+        out[s] = stand[s] + np.array([x - travel * stride, dy, lift * np.sin(np.pi * tau) ** 2])
+    return out
+
+
+def build_transient(model: mujoco.MjModel, cfg, kind: str, samples: int = 100) -> GaitReference:
+    """Solve gait initiation (``kind="start"``) or termination (``"stop"``) of ``cfg``'s cycle on ``model``: a
+    non-periodic :class:`GaitReference` of one cycle's duration whose ``velocity`` is the cruising speed (the
+    pelvis' at each phase: ``pelvis_advance``)."""
+    if kind not in TRANSIENTS:
+        raise ValueError(f"transient {kind!r} is not one of {TRANSIENTS}")
+    data, joint_qpos, joint_dof, root, stand, q = _standing(model, cfg)
+    stride = 2.0 * cfg.step_length
+    period = stride / cfg.desired_velocity
+    phases = np.linspace(0.0, 1.0, samples + 1)
+    joints = np.zeros((len(phases), len(joint_qpos)))
+    for k, p in enumerate(phases):
+        targets = {s: root[:3] + t for s, t in _transient_targets(p, stand, stride, cfg, kind).items()}
+        q = joints[k] = _solve(model, data, root, targets, q, joint_qpos, joint_dof, iters=300 if k == 0 else 60)
+    vel = np.gradient(joints, phases, axis=0) / period
+    points = _support_table(model, data, root, joints, joint_qpos)
     return GaitReference(phase=phases, joints=joints, joint_velocities=vel, points=points, root_height=float(root[2]),
                          root_quat=root[3:7].copy(), velocity=float(cfg.desired_velocity), period=float(period),
-                         sway=float(cfg.lateral_sway))
+                         sway=float(cfg.lateral_sway), periodic=False)

@@ -116,7 +116,8 @@ def unweighted_terms(quantities: dict, action, cfg) -> dict:
     lo, hi = cfg.healthy_z_range
     d_right, d_left = quantities["crutch_displacement_r"], quantities["crutch_displacement_l"]
     return {
-        "walk": r_walk(quantities["x_velocity"], cfg.desired_velocity, cfg.c_walk),
+        # eq. 6 against the speed asked at this step (Sim.quantities: the command, docs/command.md)
+        "walk": r_walk(quantities["x_velocity"], quantities.get("desired_velocity", cfg.desired_velocity), cfg.c_walk),
         "walk_straight": r_walk_straight(quantities["y_position"]),
         "dont_fall": r_dont_fall(quantities["z_position"], lo, hi),
         "action": r_action(action),

@@ -1,0 +1,111 @@
+"""A commanded speed, start from standing and stop (issue 31, docs/command.md): the command in the observation at
+the right step, the reference at each speed, the standing start, bad speeds."""
+
+import numpy as np
+import pytest
+
+from exocrutch.envs.command import START, STAND, STOP, WALK, step_length_at
+from exocrutch.envs.config import EnvConfig, EnvConfigError
+from exocrutch.envs.core import Sim
+from exocrutch.envs.reference import in_stance
+
+#: two solved speeds keep the file within seconds (each speed costs an IK solve of the cycle and the transients)
+GRID = (0.15, 0.45)
+SCHEDULE = ((0.0, 0.3), (1.5, 0.0))
+
+
+@pytest.fixture(scope="module")
+def sim():
+    cfg = EnvConfig.from_preset("gait_frontal", command_reference_speeds=GRID, command_schedule=SCHEDULE)
+    return Sim(cfg, num_envs=1)
+
+
+def _reset(sim, seed=0):
+    sim.reset_state(0, np.random.default_rng(seed))
+    return sim.observation()[0]
+
+
+def test_schedule_changes_the_observation_at_its_step(sim):
+    obs = _reset(sim)
+    assert obs[-2] == pytest.approx(0.3)  # the command; the asked speed starts at 0 (standing)
+    assert obs[-1] == pytest.approx(0.0)
+    change = int(round(SCHEDULE[1][0] / sim.dt))
+    commands = []
+    for _ in range(change + 2):
+        sim.step(np.zeros((1, sim.n_act)))
+        commands.append(sim.observation()[0, -2])
+    assert commands[change - 2] == pytest.approx(0.3) and commands[change - 1] == 0.0  # after step `change`
+    assert sim.observation()[0, -1] > 0  # the stop waits for the end of the cycle: the reference still walks
+
+
+def test_reference_at_each_speed_keeps_stance_on_the_floor_at_the_asked_speed(sim):
+    c = sim.commander
+    for v, ref in zip(GRID, c.tables["walk"]):
+        assert ref.period * v == pytest.approx(2 * step_length_at(sim.cfg, v))
+        stance = in_stance(ref.phase)
+        for k in range(4):  # planted: height constant; moving back under the pelvis at the walking speed
+            z = ref.points[stance[:, k], k, 1]
+            assert np.ptp(z) < 1e-3
+            x = ref.points[:, k, 0]
+            dxdt = np.gradient(x, ref.phase) / ref.period
+            inner = stance[:, k] & np.roll(stance[:, k], 1) & np.roll(stance[:, k], -1)
+            assert np.allclose(dxdt[inner], -v, atol=0.02 * v)
+    for kind in ("start", "stop"):  # the transients too keep each stance support where it stands
+        for ref in c.tables[kind]:
+            stance = in_stance(ref.phase)
+            for k in range(4):
+                assert np.ptp(ref.points[stance[:, k], k, 1]) < 1e-3
+
+
+def test_step_length_follows_speed_and_its_cap():
+    cfg = EnvConfig.from_preset("gait_frontal")
+    assert step_length_at(cfg, cfg.desired_velocity) == pytest.approx(cfg.step_length)
+    assert step_length_at(cfg, 0.15) < cfg.step_length < step_length_at(cfg, 0.35) <= cfg.step_length_max
+    assert step_length_at(cfg, 0.45) == cfg.step_length_max
+
+
+def test_start_episode_begins_standing_loaded_still_and_walks_then_stops(sim):
+    _reset(sim)
+    q = sim.quantities()
+    assert sim.commander.mode[0] == STAND
+    assert np.all(sim.qvel()[0] == 0.0)
+    for k in ("foot_force_r", "foot_force_l", "crutch_force_r", "crutch_force_l"):
+        assert q[k][0] > sim.cfg.support_stance_bw * sim.body_weight, k
+    modes = []
+    steps = int(round(4 * sim.commander.period(0.3) / sim.dt))  # start, walk, stop: 3 cycles
+    for _ in range(steps):
+        sim.step(np.zeros((1, sim.n_act)))
+        modes.append(int(sim.commander.mode[0]))
+    seen = [m for i, m in enumerate(modes) if i == 0 or m != modes[i - 1]]
+    assert seen[:4] == [START, WALK, STOP, STAND]
+
+
+def test_walking_episodes_draw_their_speed_from_the_seed():
+    cfg = EnvConfig.from_preset("gait_frontal", command_reference_speeds=GRID, command_speeds=(0.2, 0.4))
+    a, b = Sim(cfg), Sim(cfg)
+    speeds = []
+    for seed in (1, 1, 2):
+        for s in (a, b):
+            s.reset_state(0, np.random.default_rng(seed))
+        assert np.array_equal(a.state, b.state)
+        speeds.append(a.observation()[0, -2])
+    assert speeds[0] == speeds[1] != speeds[2] and all(0.2 <= v <= 0.4 for v in speeds)
+    assert a.commander.mode[0] == WALK and a.quantities()["desired_velocity"][0] == speeds[-1]
+
+
+@pytest.mark.parametrize("bad", [{"command_speeds": (-0.1, 0.3)}, {"command_speeds": (0.2, float("nan"))},
+                                 {"command_speeds": (0.2, 0.9)}, {"command_schedule": ((0.0, -0.2),)},
+                                 {"command_schedule": ((0.0, float("nan")),)}, {"command_schedule": ((0.0, 0.6),)},
+                                 {"command_schedule": ((1.0, 0.2), (0.5, 0.0))}])
+def test_bad_speeds_name_the_value(bad):
+    with pytest.raises(EnvConfigError) as e:
+        EnvConfig.from_preset("gait_frontal", **bad)
+    assert "\n" not in str(e.value) and ("speed" in str(e.value) or "time" in str(e.value))
+
+
+def test_off_by_default_in_every_preset():
+    from exocrutch.envs.config import PRESETS
+
+    for name in PRESETS:
+        if name != "gait_command":
+            assert not EnvConfig.from_preset(name).commanded, name
