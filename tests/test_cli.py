@@ -171,6 +171,11 @@ def test_every_command_refuses_bad_input_in_one_line(sweep, tmp_path, capsys, mo
         (["play", run, "--fps", "0"], "--fps 0 must be >= 1"),
         (["play", run, "--video", out / "v.avi"], "must end in .mp4"),
         (["play", run], "needs a display"),  # live, without a display
+        # stress and users (their own tests: test_stress.py, test_users.py)
+        (["stress", nope], "sweep folder not found"),
+        (["stress", root, "--episodes", "0"], "--episodes 0 must be >= 1"),
+        (["users", nope], "--out is needed with runs"),
+        (["users", "--n", "0"], "n=0 is not allowed"),
     ]
     before = snapshot(root, tmp_path)
     for args, words in cases:
