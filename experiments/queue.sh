@@ -20,6 +20,8 @@
 #        committed one, results/gait/ablation, ran on v7)
 #   gait_frontal: the main preset, baseline and w = 4e4, each policy chosen on 10 validation episodes, ties broken
 #        by the neighbouring checkpoints (results/gait_frontal; docs/gait_analysis.md, "Choosing the policy")
+#   gait_command: walking as a user walks (issue 31, docs/command.md): gait_frontal with a commanded speed,
+#        starts from standing and stops; baseline and w = 4e4, seeds 0-2, chosen as gait_frontal
 #   gf-sagittal, gf-no-sway, gf-no-foot-support, gf-threshold-3mm: the ablation of gait_frontal
 #        (w = 4e4; gf-sagittal also the baseline), one addition over gait left out each: the frontal-plane joints (and the
 #        sway), the 3 cm sway, the feet's support term
@@ -152,6 +154,7 @@ case "${1:-}" in
   gf-no-sway) SET=(--set env_kwargs.lateral_sway=0); PRESET=gait_frontal; WEIGHTS=40000 ;;
   gf-no-foot-support) SET=(--set env_kwargs.w_foot_support=0); PRESET=gait_frontal; WEIGHTS=40000 ;;
   gf-threshold-3mm) SET=(--set env_kwargs.crutch_contact_threshold=0.003); PRESET=gait_frontal; WEIGHTS=40000 ;;
+  gait_command) SET=(); PRESET=gait_command; SELECT=(--episodes 10 --rule steadiest); SEEDS=${2:-0 1 2} ;;
   *) echo "error: unknown NAME '${1:-}'; one of: $(sed -n 's/^  \([a-z][a-z0-9_.-]*\)) .*/\1/p' "$0" | tr '\n' ' ')(experiments/queue.sh --help)" >&2
      exit 2 ;;
 esac

@@ -109,3 +109,20 @@ def test_off_by_default_in_every_preset():
     for name in PRESETS:
         if name != "gait_command":
             assert not EnvConfig.from_preset(name).commanded, name
+
+
+def test_stance_knee_sets_the_reference_knee_and_keeps_the_feet_planted():
+    from exocrutch.envs.core import reference_gait
+    from exocrutch.model import JOINTS
+
+    cfg = EnvConfig.from_preset("gait_frontal", stance_knee=20.0)
+    ref, crouched = reference_gait(cfg), reference_gait(EnvConfig.from_preset("gait_frontal"))
+    stance = in_stance(ref.phase)
+    knee = np.degrees(ref.joints[stance[:, 0], list(JOINTS).index("knee_r")])
+    old = np.degrees(crouched.joints[stance[:, 0], list(JOINTS).index("knee_r")])
+    assert knee.min() == pytest.approx(20.0, abs=0.5) and knee.mean() < old.mean() - 5
+    for k in range(4):
+        assert np.ptp(ref.points[stance[:, k], k, 1]) < 1e-3
+    assert 0 < ref.root_drop.max() < 0.06  # the pelvis bobs over the planted supports
+    with pytest.raises(EnvConfigError):
+        EnvConfig.from_preset("gait_frontal", stance_knee=75.0)

@@ -169,7 +169,7 @@ class Commander:
             1e-3 * self.period(self.speed[i]))
         s[sim.q0 + sim.idx.joint_qpos] = q + rng.uniform(-c, c, q.shape[0])
         s[sim.v0 + sim.idx.joint_qvel] = dq + rng.uniform(-c, c, q.shape[0])
-        s[sim.q0 + 2], s[sim.q0 + 3:sim.q0 + 7] = ref.root_height, ref.root_quat
+        s[sim.q0 + 2], s[sim.q0 + 3:sim.q0 + 7] = ref.root_height_at(sim.phase[i])[0], ref.root_quat
         s[sim.v0] = self.speed[i]
         y, vy = ref.pelvis_lateral(sim.phase[i])
         s[sim.q0 + 1], s[sim.v0 + 1] = y, vy * ref.period / self.period(self.speed[i])

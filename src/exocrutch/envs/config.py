@@ -194,6 +194,10 @@ class EnvConfig:
     step_length_exponent: float = 0.42
     step_length_max: float = 0.33  # m
     command_acceleration: float = 0.2  # m/s²: how fast the reference follows a new speed while walking
+    #: deg; the reference's stance knee: the pelvis set at the height where the standing knees flex this much, and
+    #: sinking where a foot or crutch tip is ahead or behind so the limb reaches it no straighter (``reference.bob``);
+    #: None: ``pelvis_drop`` and the IK decide it (gait_frontal: 35 deg mean in stance). docs/command.md, "Posture"
+    stance_knee: float | None = None
 
     NONNEGATIVE = ("frame_skip", "arm_pd_stiffness", "arm_pd_damping", "pd_leg_stiffness", "pd_leg_damping",
                    "pd_arm_stiffness", "pd_arm_damping", "pd_action_scale", "pd_frontal_action_scale",
@@ -275,6 +279,8 @@ class EnvConfig:
             v = getattr(self, name)
             if not 0 <= v <= 1:
                 raise EnvConfigError(f"{name}={v!r} is not allowed: it must be a share in [0, 1]")
+        if self.stance_knee is not None and not 0 < self.stance_knee < 60:
+            raise EnvConfigError(f"stance_knee={self.stance_knee!r} is not allowed: it must be in (0, 60) deg")
         for name in ("step_length_exponent", "step_length_max", "command_acceleration"):
             _check_nonnegative(name, getattr(self, name))
         if self.command_speeds is not None:
@@ -443,3 +449,12 @@ PRESETS["gait_robust"] = {
 # training part (15 of 20) drawn for every episode, each with the reference gait solved on that body, and the
 # user's stature and mass at the end of the observation
 PRESETS["gait_population"] = {**PRESETS["gait_frontal"], "population": "clinic", "observe_user": True}
+# Walk as a user walks (issue 31, docs/command.md): ``gait_frontal`` with a commanded speed of 0.15-0.45 m/s
+# (exoskeleton users walk at 0.26 ± 0.15 m/s, Louie et al. 2015), drawn per episode and again every 5-10 s; 30 % of
+# the episodes begin in quiet standing, and 30 % of the changes are a stop. The reference gait follows the command:
+# step length L(v) = 0.28 m·(v / 0.25)^0.42 up to 0.33 m, initiation and termination solved as the cycle is; the
+# stance knee at 20 deg (gait_frontal's reference: 35 deg mean in stance; normal gait 15-20 at mid-stance), the pelvis
+# bobbing over the planted supports
+PRESETS["gait_command"] = {
+    **PRESETS["gait_frontal"], "command_speeds": (0.15, 0.45), "command_change_interval": (5.0, 10.0),
+    "command_stand_share": 0.3, "command_stop_share": 0.3, "stance_knee": 20.0}

@@ -76,7 +76,7 @@ def compiled_model(cfg: EnvConfig) -> mujoco.MjModel:
 
 #: the EnvConfig fields the reference gait depends on (besides the model)
 REFERENCE_FIELDS = ("reference", "step_length", "desired_velocity", "foot_lift", "crutch_lift", "pelvis_drop",
-                    "crutch_shift", "foot_shift", "crutch_rise", "lateral_sway")
+                    "crutch_shift", "foot_shift", "crutch_rise", "lateral_sway", "stance_knee")
 
 
 @functools.lru_cache(maxsize=CACHE_SIZE)
@@ -327,7 +327,7 @@ class Sim:
         q, qd = ref.at(self.phase[i:i + 1])
         s[self.q0 + self.idx.joint_qpos] = q[0] + rng.uniform(-c, c, q.shape[1])
         s[self.v0 + self.idx.joint_qvel] = qd[0] + rng.uniform(-c, c, q.shape[1])
-        s[self.q0 + 2] = ref.root_height
+        s[self.q0 + 2] = ref.root_height_at(self.phase[i])[0]
         s[self.q0 + 3:self.q0 + 7] = ref.root_quat
         s[self.v0] = ref.velocity
         y, vy = ref.pelvis_lateral(self.phase[i])  # the feet's midline on y = 0

@@ -56,6 +56,15 @@ class GaitReference:
     #: False for a transient (gait initiation or termination, :func:`build_transient`): ``phase`` runs 0 … 1
     #: inclusive, and phases outside are clamped to the ends instead of wrapping
     periodic: bool = True
+    #: m the pelvis is lower than ``root_height`` at each of ``phase`` (``stance_knee``: it bobs over the planted
+    #: feet as a walker's does); None: level
+    root_drop: np.ndarray | None = None
+
+    def root_height_at(self, phase) -> np.ndarray:
+        """The pelvis' height [m] at ``phase`` (N,)."""
+        if self.root_drop is None:
+            return np.full(np.shape(np.atleast_1d(phase)), self.root_height)
+        return self.root_height - self._interpolate(self.root_drop, phase)
 
     def pelvis_lateral(self, phase) -> tuple[np.ndarray, np.ndarray]:
         """The pelvis' sideways place [m] and speed [m/s] at ``phase`` (N,), relative to the feet's midline."""
@@ -230,39 +239,100 @@ def _standing(model: mujoco.MjModel, cfg) -> tuple:
     for s, sign in (("r", 1.0), ("l", -1.0)):
         q[names.index(f"elbow_{s}")] = sign * ELBOW_START
         q[names.index(f"knee_{s}")] = KNEE_START
-    lowered = root - np.r_[0, 0, cfg.pelvis_drop, 0, 0, 0, 0]
+    drop = cfg.pelvis_drop
+    if getattr(cfg, "stance_knee", None) is not None:  # the drop that bends the standing knees as asked
+        drop, q = _drop_for_knee(model, data, root, stand, q, joint_qpos, joint_dof, np.radians(cfg.stance_knee))
+    lowered = root - np.r_[0, 0, drop, 0, 0, 0, 0]
     q = _solve(model, data, lowered, {s: root[:3] + p for s, p in stand.items()}, q, joint_qpos, joint_dof,
                iters=300)
-    root[2] -= cfg.pelvis_drop
+    root[2] -= drop
     for s in SUPPORTS:  # targets are relative to the pelvis; the supports stay on the floor (tips: crutch_rise)
-        stand[s][2] += cfg.pelvis_drop + (cfg.crutch_rise if s.startswith("crutch") else 0.0)
+        stand[s][2] += drop + (cfg.crutch_rise if s.startswith("crutch") else 0.0)
     return data, joint_qpos, joint_dof, root, stand, q
+
+
+def _drop_for_knee(model, data, root, stand, q, joint_qpos, joint_dof, knee: float) -> tuple[float, np.ndarray]:
+    """The pelvis drop [m] below the standing pose at which the standing solution's knees flex by ``knee`` [rad]
+    (bisection: flexion grows with the drop), and that solution."""
+    names = list(joint_names(model))
+    cols = [names.index("knee_r"), names.index("knee_l")]
+    lo, hi = 0.0, 0.15
+    for _ in range(14):  # 0.15 m / 2^14: 10 µm
+        mid = 0.5 * (lo + hi)
+        lowered = root - np.r_[0, 0, mid, 0, 0, 0, 0]
+        q = _solve(model, data, lowered, {s: root[:3] + p for s, p in stand.items()}, q, joint_qpos, joint_dof,
+                   iters=300)
+        lo, hi = (mid, hi) if q[cols].mean() < knee else (lo, mid)
+    return 0.5 * (lo + hi), q
+
+
+def _leg_reach(model, data) -> dict:
+    """Each support's reach in the current pose (world frame) [m]: hip to ankle, shoulder to crutch tip."""
+    pts = _points(model, data)
+    out = {}
+    for s in SUPPORTS:
+        joint = ("hip_" if s.startswith("foot") else "shoulder_") + s[-1]
+        out[s] = pts[s] - data.xanchor[model.joint(joint).id]
+    return out
+
+
+def bob(targets: dict, stand: dict, reach: dict) -> float:
+    """How far [m] the pelvis must sink below its standing height so that each support, ``targets[s] − stand[s]``
+    away from its standing place (a swinging one lifted by that much), is reached with the limb no longer than
+    standing (``reach``: each limb's standing vector, ``_leg_reach``) -- the stance knee (and elbow) no straighter
+    than standing."""
+    need = 0.0
+    for s in SUPPORTS:
+        r, offset = reach[s], targets[s] - stand[s]
+        horizontal = r[:2] + offset[:2]
+        vertical = np.sqrt(max(float(r @ r) - float(horizontal @ horizontal), 0.0))
+        need = max(need, -r[2] - vertical - offset[2])
+    return need
 
 
 def build_reference(model: mujoco.MjModel, cfg, samples: int = 200) -> GaitReference:
     """Solve the reference cycle of ``cfg`` (an ``EnvConfig``) on ``model`` (its ``stand`` keyframe)."""
     data, joint_qpos, joint_dof, root, stand, q = _standing(model, cfg)
+    reach = _reach(model, data, root, q, joint_qpos, cfg)
     stride = 2.0 * cfg.step_length
     period = stride / cfg.desired_velocity
     phases = np.arange(samples) / samples
     joints = np.zeros((samples, len(joint_qpos)))
+    drops = np.zeros(samples)
     for _ in range(2):  # the second pass starts phase 0 from the end of the cycle: a periodic solution
         for k, p in enumerate(phases):
-            targets = {s: root[:3] + t for s, t in _targets(p, stand, stride, cfg).items()}
-            q = joints[k] = _solve(model, data, root, targets, q, joint_qpos, joint_dof)
+            plan = _targets(p, stand, stride, cfg)
+            targets = {s: root[:3] + t for s, t in plan.items()}
+            drops[k] = 0.0 if reach is None else bob(plan, stand, reach)
+            q = joints[k] = _solve(model, data, _sunk(root, drops[k]), targets, q, joint_qpos, joint_dof)
     dphase = 1.0 / samples
     vel = (np.roll(joints, -1, 0) - np.roll(joints, 1, 0)) / (2 * dphase * period)
-    points = _support_table(model, data, root, joints, joint_qpos)
+    points = _support_table(model, data, root, joints, joint_qpos, drops)
     return GaitReference(phase=phases, joints=joints, joint_velocities=vel, points=points, root_height=float(root[2]),
                          root_quat=root[3:7].copy(), velocity=float(cfg.desired_velocity), period=float(period),
-                         sway=float(cfg.lateral_sway))
+                         sway=float(cfg.lateral_sway), root_drop=None if reach is None else drops)
 
 
-def _support_table(model, data, root, joints, joint_qpos) -> np.ndarray:
-    """(K, 4, 2): ``support_places`` in each of the K poses ``joints`` with the root at ``root``."""
+def _reach(model, data, root, q, joint_qpos, cfg) -> dict | None:
+    """With ``stance_knee``: each leg's hip-to-ankle vector in the standing solution (``bob``); else None."""
+    if getattr(cfg, "stance_knee", None) is None:
+        return None
+    data.qpos[:7], data.qpos[joint_qpos] = root, q
+    mujoco.mj_kinematics(model, data)
+    return _leg_reach(model, data)
+
+
+def _sunk(root: np.ndarray, drop: float) -> np.ndarray:
+    """The root ``drop`` [m] lower (the same array when 0)."""
+    return root if drop == 0.0 else root - np.r_[0, 0, drop, 0, 0, 0, 0]
+
+
+def _support_table(model, data, root, joints, joint_qpos, drops=None) -> np.ndarray:
+    """(K, 4, 2): ``support_places`` in each of the K poses ``joints`` with the root at ``root`` (sunk by
+    ``drops``)."""
     points = np.zeros((len(joints), len(SUPPORTS), 2))
     for k in range(len(joints)):
-        data.qpos[:7] = root
+        data.qpos[:7] = root if drops is None else _sunk(root, drops[k])
         data.qpos[joint_qpos] = joints[k]
         mujoco.mj_kinematics(model, data)
         points[k] = support_places(model, data)
@@ -316,15 +386,20 @@ def build_transient(model: mujoco.MjModel, cfg, kind: str, samples: int = 100) -
     if kind not in TRANSIENTS:
         raise ValueError(f"transient {kind!r} is not one of {TRANSIENTS}")
     data, joint_qpos, joint_dof, root, stand, q = _standing(model, cfg)
+    reach = _reach(model, data, root, q, joint_qpos, cfg)
     stride = 2.0 * cfg.step_length
     period = stride / cfg.desired_velocity
     phases = np.linspace(0.0, 1.0, samples + 1)
     joints = np.zeros((len(phases), len(joint_qpos)))
+    drops = np.zeros(len(phases))
     for k, p in enumerate(phases):
-        targets = {s: root[:3] + t for s, t in _transient_targets(p, stand, stride, cfg, kind).items()}
-        q = joints[k] = _solve(model, data, root, targets, q, joint_qpos, joint_dof, iters=300 if k == 0 else 60)
+        plan = _transient_targets(p, stand, stride, cfg, kind)
+        targets = {s: root[:3] + t for s, t in plan.items()}
+        drops[k] = 0.0 if reach is None else bob(plan, stand, reach)
+        q = joints[k] = _solve(model, data, _sunk(root, drops[k]), targets, q, joint_qpos, joint_dof,
+                               iters=300 if k == 0 else 60)
     vel = np.gradient(joints, phases, axis=0) / period
-    points = _support_table(model, data, root, joints, joint_qpos)
+    points = _support_table(model, data, root, joints, joint_qpos, drops)
     return GaitReference(phase=phases, joints=joints, joint_velocities=vel, points=points, root_height=float(root[2]),
                          root_quat=root[3:7].copy(), velocity=float(cfg.desired_velocity), period=float(period),
-                         sway=float(cfg.lateral_sway), periodic=False)
+                         sway=float(cfg.lateral_sway), periodic=False, root_drop=None if reach is None else drops)

@@ -1,0 +1,44 @@
+# PPO preset for walking as a user walks (issue 31, docs/command.md): ppo_gait_frontal.yaml on the environment's
+# "gait_command" preset (gait_frontal with a commanded speed of 0.15-0.45 m/s, episodes that begin in quiet
+# standing, stop commands), each policy chosen on 10 validation episodes by the steadiest rule, as gait_frontal.
+# experiments/queue.sh gait_command trains the baseline and w = 4e4, seeds 0-2.
+env_id: ExoCrutch-v0
+env_kwargs: {preset: gait_command, num_threads: 1}
+num_envs: 16                # 16 copies x 128 steps = 2048 steps per iteration, as the paper preset
+vec_env_fn: exocrutch.envs.vector:from_ppo_config
+seed: 0
+total_iterations: 500        # 1.02 M steps; `exocrutch select` then picks the checkpoint that walks
+num_steps: 128
+clip_coef: 0.2
+update_epochs: 10
+minibatch_size: 256         # 8 minibatches per epoch instead of 32: 4x fewer optimiser steps per iteration
+ent_coef: 0.001
+ent_coef_decay: 0.99
+gae_lambda: 0.95
+gamma: 0.99
+learning_rate: 0.0003
+anneal_lr: true             # v9: linear decay to 0 over the 500 iterations; v7 drifted late (docs/history.md)
+adam_eps: 1.0e-05
+vf_coef: 0.5
+clip_vloss: false
+vf_clip_coef: 0.2
+max_grad_norm: 0.5
+norm_adv: true
+norm_obs: true
+clip_obs: 10.0
+norm_reward: true
+clip_reward: 10.0
+hidden_sizes: [200]
+input_activation: tanh
+min_std: 0.001
+init_std: 0.5               # torque noise of +-50% of the motor limits at 100 Hz only shakes the body
+update_impl: fused
+torch_threads: 1
+checkpoint_every: 50
+keep_checkpoints: 100       # all of them, for `exocrutch select` (~1 MB each)
+validation_episodes: 10     # `exocrutch select` checks each checkpoint on 10 episodes instead of 5
+selection_rule: steadiest   # ties: the checkpoint whose neighbours pass the most (docs/gait_analysis.md, "Choosing the policy")
+select_after_training: true  # `exocrutch sweep` then runs `exocrutch select` on each run
+tensorboard: true
+progress_bar: true
+log_episode_means: [crutch_load_bw, x_velocity]   # per-episode means in progress.csv
