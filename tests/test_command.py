@@ -126,3 +126,49 @@ def test_stance_knee_sets_the_reference_knee_and_keeps_the_feet_planted():
     assert 0 < ref.root_drop.max() < 0.06  # the pelvis bobs over the planted supports
     with pytest.raises(EnvConfigError):
         EnvConfig.from_preset("gait_frontal", stance_knee=75.0)
+
+
+class _Zero:
+    """The reference replayed: a zero residual."""
+
+    def __init__(self, n):
+        self.n = n
+
+    def act(self, obs, deterministic=True):
+        return np.zeros(self.n)
+
+
+def test_analysis_reports_initiation_apart_from_the_walking_strides():
+    import gymnasium as gym
+
+    import exocrutch  # noqa: F401
+    from exocrutch.study.evaluate import episode_metrics, rollout
+    from exocrutch.study.gaitanalysis import analyse
+    from exocrutch.study.startstop import walking_part
+
+    env = gym.make("ExoCrutch-v0", preset="gait_frontal", command_reference_speeds=GRID, command_schedule=SCHEDULE,
+                   max_episode_steps=400, disable_env_checker=True)
+    tr, _ = rollout(_Zero(env.action_space.shape[0]), env, 0, 400)
+    ga = analyse(tr)
+    assert ga.metrics["first_mover"] == "right crutch"  # four-point initiation: the crutch opposite the first foot
+    assert 0 < ga.metrics["first_support_lift_s"] < ga.metrics["first_step_s"] < 1.0
+    part = walking_part(tr)
+    assert part is not None and part[0] > 0  # the strides are counted from the end of the initiation on
+    assert np.isfinite(episode_metrics(tr)["velocity_mape"])  # against the asked speed, standing steps left out
+
+
+def test_quiet_standing_after_stop_needs_still_side_by_side_and_loaded():
+    from types import SimpleNamespace
+
+    from exocrutch.study.gaitanalysis import SUPPORTS
+    from exocrutch.study.startstop import StartStopCriteria, termination
+
+    T, dt = 300, 0.01
+    command = np.r_[np.full(100, 0.3), np.zeros(T - 100)]
+    v = np.r_[np.full(150, 0.3), np.zeros(T - 150)]
+    tr = SimpleNamespace(dt=dt, x_velocity=v, contact_position=np.zeros((T, 10, 3)), extra={"command": command})
+    loaded = np.r_[np.zeros(180, bool), np.ones(T - 180, bool)]
+    out = termination(tr, {s: loaded for s in SUPPORTS}, StartStopCriteria())
+    assert out["quiet_standing"] == 1.0 and out["time_to_quiet_s"] == pytest.approx(0.8)  # loaded from step 180
+    tr.contact_position[:, 0:4, 0] = 0.2  # the right foot 20 cm ahead: not side by side
+    assert termination(tr, {s: loaded for s in SUPPORTS}, StartStopCriteria())["quiet_standing"] == 0.0

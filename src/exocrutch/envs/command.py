@@ -140,6 +140,10 @@ class Commander:
                           0.0)
         return share * self.speed
 
+    def quantities(self) -> dict:
+        """``info``'s command quantities: the command [m/s] and the reference's mode (``MODE_NAMES`` index)."""
+        return {"command": self.command.copy(), "command_mode": self.mode.astype(np.float64)}
+
     def observation(self) -> np.ndarray:
         """(N, 2): the command [m/s] and the speed the reference asks now [m/s]."""
         return np.stack([self.command, self.desired_velocity()], axis=1)

@@ -489,6 +489,8 @@ class Sim:
         quantities["crutch_load_bw"] = (100.0 * (quantities["crutch_force_r"] + quantities["crutch_force_l"])
                                         / self.body_weights)
         quantities.update(self._gait_quantities(qp, np.maximum(forces, 0.0)))
+        if self.commander is not None:
+            quantities.update(self.commander.quantities())
         return quantities
 
     def step_outcome(self, action: np.ndarray):

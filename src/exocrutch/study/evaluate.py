@@ -146,9 +146,14 @@ def mape(values, target: float) -> float:
     return mean_or_nan(np.abs(np.asarray(values, np.float64) - target)) * 100.0 / abs(target)
 
 
-def velocity_mape(x_velocity, target: float) -> float:
-    """Table V's velocity error against the run's ``desired_velocity`` (eq. 6)."""
-    return mape(x_velocity, target)
+def velocity_mape(x_velocity, target) -> float:
+    """Table V's velocity error against the run's ``desired_velocity`` (eq. 6); with a commanded speed
+    (docs/command.md) ``target`` is the speed asked at each step, and the steps asking 0 (standing) are left out."""
+    if np.ndim(target) == 0:
+        return mape(x_velocity, target)
+    t, v = np.asarray(target, np.float64), np.asarray(x_velocity, np.float64)
+    asked = t > 0
+    return mean_or_nan(np.abs(v[asked] - t[asked]) / t[asked]) * 100.0
 
 
 def orientation_mape(trunk_pitch, target: float) -> float:
@@ -187,7 +192,7 @@ def episode_metrics(tr: Trajectory, weight: float = EVALUATION_CRUTCH_WEIGHT) ->
     m = {
         # Table V
         "crutch_cost": crutch_cost(tr.crutch_displacement_r, tr.crutch_displacement_l, weight),
-        "velocity_mape": velocity_mape(tr.x_velocity, tr.desired_velocity),
+        "velocity_mape": velocity_mape(tr.x_velocity, tr.extra.get("desired_velocity", tr.desired_velocity)),
         "orientation_mape": orientation_mape(tr.trunk_pitch, tr.orientation_target),
         "lateral_displacement": lateral_displacement(tr.y_position),
         # loads
@@ -274,6 +279,10 @@ class ContactKinematics:
         return lowest, load, self.data.qpos[self.idx.joint_qpos].copy()
 
 
+#: ``info`` keys of a commanded speed that ``rollout`` keeps in ``Trajectory.extra`` (only with a command)
+COMMAND_KEYS = ("desired_velocity", "command", "command_mode")
+
+
 def rollout(policy, env, seed: int, max_steps: int = EPISODE_STEPS, frame_every: int = 0,
             deterministic: bool = True) -> tuple[Trajectory, list[np.ndarray]]:
     """Run one episode of ``policy`` (``.act(obs, deterministic)``) in ``env`` (an ExoCrutch env, possibly
@@ -300,6 +309,9 @@ def rollout(policy, env, seed: int, max_steps: int = EPISODE_STEPS, frame_every:
         for k, v in info.items():
             if k.startswith("reward_"):
                 terms.setdefault(k, []).append(float(v))
+        if "command_mode" in info:  # a commanded speed (docs/command.md): what was asked at each step
+            for k in COMMAND_KEYS:
+                terms.setdefault(k, []).append(float(info[k]))
         tau.append(info["actuator_torque"])
         omega.append(info["joint_velocity"])
         contact.append(kinematics.read(sim.state[0]))

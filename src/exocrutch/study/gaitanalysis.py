@@ -411,6 +411,13 @@ def analyse(tr, criteria: GaitCriteria | None = None) -> GaitAnalysis:
     c = criteria or GaitCriteria()
     if tr.contact_load is None or tr.contact_position is None:
         raise ValueError("the trajectory has no contact_load / contact_position (record it with study.rollout)")
+    from .startstop import command_metrics, is_commanded, segment, walking_part
+
+    if is_commanded(tr):  # a commanded speed: strides while walking, initiation and termination apart
+        part = walking_part(tr)
+        ga = analyse(segment(tr, *part) if part else segment(tr, 0, tr.steps), c)
+        ga.metrics.update(command_metrics(tr, c))
+        return ga
     loads = support_loads(tr)
     min_steps = max(1, int(round(c.min_phase_s / tr.dt)))
     settle = int(round(c.settle_s / tr.dt))
