@@ -172,3 +172,32 @@ def test_quiet_standing_after_stop_needs_still_side_by_side_and_loaded():
     assert out["quiet_standing"] == 1.0 and out["time_to_quiet_s"] == pytest.approx(0.8)  # loaded from step 180
     tr.contact_position[:, 0:4, 0] = 0.2  # the right foot 20 cm ahead: not side by side
     assert termination(tr, {s: loaded for s in SUPPORTS}, StartStopCriteria())["quiet_standing"] == 0.0
+
+
+@pytest.mark.parametrize("schedule, says", [("0:-0.1", "speed"), ("0:nan", "speed"), ("0:0.25,8:inf", "speed"),
+                                            ("0:0.9", "0.9"), ("0:0.25,x", "T:SPEED"), ("5:0.2,2:0", "increasing")])
+def test_play_refuses_bad_speeds_in_one_line(tmp_path, capsys, schedule, says):
+    from exocrutch.cli import main
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.yaml").write_text("env_id: ExoCrutch-v0\nenv_kwargs: {preset: gait_command}\n")
+    (run / "policy.pt").write_bytes(b"")  # never read: the schedule is refused first
+    video = tmp_path / "v.mp4"
+    with pytest.raises(SystemExit) as e:
+        main(["play", str(run), "--video", str(video), "--schedule", schedule])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and err.startswith("error: ") and err.count("\n") == 1 and says in err
+    assert not video.exists()
+
+
+def test_play_schedule_needs_a_commanded_run(tmp_path, capsys):
+    from exocrutch.cli import main
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.yaml").write_text("env_id: ExoCrutch-v0\nenv_kwargs: {preset: gait_frontal}\n")
+    (run / "policy.pt").write_bytes(b"")
+    with pytest.raises(SystemExit) as e:
+        main(["play", str(run), "--video", str(tmp_path / "v.mp4"), "--schedule", "0:0.25"])
+    assert e.value.code == 2 and "commanded speed" in capsys.readouterr().err

@@ -474,20 +474,25 @@ def play(
     camera: str = typer.Option("side", help="video camera: side | front"),
     width: int = typer.Option(640), height: int = typer.Option(480),
     fps: int = typer.Option(25, help="video frames per simulated second"),
+    schedule: Optional[str] = typer.Option(None, help="commanded speed T:SPEED,... (s:m/s, 0 = stop) for a run "
+                                           "trained with one (gait_command), e.g. 0:0.25,8:0; the episode "
+                                           "begins standing"),
 ):
     """Watch a trained policy walk, its crutch and foot loads shown: live in MuJoCo's viewer (needs a display),
     or headless into an MP4 with --video."""
-    from exocrutch.study.play import play_live, play_video
+    from exocrutch.study.play import parse_schedule, play_live, play_video
 
     _check_view(camera, width, height, fps, seconds)
     _suffix(video, "video", (".mp4",))
     try:
+        if schedule is not None:
+            parse_schedule(schedule)  # its form before anything runs; the run's range in play_*
         run = _pick_run(run, weight, seed)
         if video is None:
-            res = play_live(run, seconds, episode_seed)
+            res = play_live(run, seconds, episode_seed, schedule)
             typer.echo(f"played {res['steps']} steps in {res['episodes']} episode(s)")
         else:
-            res = play_video(run, video, seconds, episode_seed, camera, width, height, fps)
+            res = play_video(run, video, seconds, episode_seed, camera, width, height, fps, schedule)
             typer.echo(f"{res['frames']} frames of {res['steps']} steps" + (" (fell)" if res["fell"] else "")
                        + f"; wrote {res['video']}")
     except _study_errors() as e:

@@ -56,6 +56,49 @@ def label_loads(scene: mujoco.MjvScene, data: mujoco.MjData, body_weight: float)
         scene.ngeom += 1
 
 
+def parse_schedule(text: str) -> tuple[tuple[float, float], ...]:
+    """``"0:0.25,8:0"`` → ((0.0, 0.25), (8.0, 0.0)): times [s] from 0 on, increasing, speeds [m/s] finite and >= 0
+    (0 is "stop"); EvaluationError in one line otherwise. The run's own range is checked by :func:`run_schedule`."""
+    pairs = []
+    for item in str(text).split(","):
+        t, sep, v = item.partition(":")
+        try:
+            pair = (float(t), float(v)) if sep else None
+        except ValueError:
+            pair = None
+        if pair is None:
+            raise EvaluationError(f"--schedule item {item.strip()!r} is not T:SPEED (seconds:m/s), e.g. 0:0.25,8:0")
+        if not (np.isfinite(pair[1]) and pair[1] >= 0):
+            raise EvaluationError(f"--schedule speed {v.strip()!r} is not allowed: a speed is a finite number >= 0 "
+                                  "m/s (0 = stop)")
+        pairs.append(pair)
+    return tuple(pairs)
+
+
+def run_schedule(run_dir: Path, text: str | None):
+    """The command schedule ``text`` for ``run_dir``'s environment, checked against the speeds it was trained on
+    (its ``command_reference_speeds``); None without ``text``. EvaluationError in one line if the run has no
+    commanded speed or a speed is out of its range."""
+    from exocrutch.envs.config import EnvConfigError, check_schedule
+    from exocrutch.envs.exo_env import task_config
+
+    from .evaluate import load_run_config
+
+    if text is None:
+        return None
+    schedule = parse_schedule(text)
+    kwargs = dict(load_run_config(run_dir).get("env_kwargs") or {})
+    try:
+        cfg = task_config(**kwargs)
+        if not cfg.commanded:
+            raise EvaluationError(f"--schedule needs a run trained with a commanded speed (preset gait_command); "
+                                  f"{run_dir} has none")
+        grid = cfg.command_reference_speeds
+        return check_schedule(schedule, grid[0], grid[-1])
+    except EnvConfigError as e:
+        raise EvaluationError(str(e).replace("command_schedule", "--schedule")) from None
+
+
 def _policy(run_dir: Path):
     from exocrutch.ppo import load_policy
 
@@ -65,12 +108,15 @@ def _policy(run_dir: Path):
         raise EvaluationError(f"{run_dir}: {e}") from None
 
 
-def play_live(run_dir: str | Path, seconds: float = 20.0, seed: int = EVAL_SEED_BASE) -> dict[str, Any]:
+def play_live(run_dir: str | Path, seconds: float = 20.0, seed: int = EVAL_SEED_BASE,
+              schedule: str | None = None) -> dict[str, Any]:
     """Episodes (reset seeds ``seed``, ``seed + 1``, ...) in MuJoCo's viewer, paced to real time, until
-    ``seconds`` of simulated time or the window closes. Returns {"steps", "episodes"}."""
+    ``seconds`` of simulated time or the window closes; ``schedule`` ("T:SPEED,...") drives a commanded speed
+    (docs/command.md). Returns {"steps", "episodes"}."""
     run_dir = check_run(run_dir)
+    command = run_schedule(run_dir, schedule)
     policy = _policy(run_dir)
-    env = make_eval_env(run_dir, render_mode="human")
+    env = make_eval_env(run_dir, render_mode="human", **({} if command is None else {"command_schedule": command}))
     base = env.unwrapped
     steps = max(1, int(round(seconds / base.dt)))
     body_weight = float(base.sim.body_weight)
@@ -93,19 +139,23 @@ def play_live(run_dir: str | Path, seconds: float = 20.0, seed: int = EVAL_SEED_
 
 
 def play_video(run_dir: str | Path, video: str | Path, seconds: float = 20.0, seed: int = EVAL_SEED_BASE,
-               camera: str = "side", width: int = 640, height: int = 480, fps: int = 25) -> dict[str, Any]:
+               camera: str = "side", width: int = 640, height: int = 480, fps: int = 25,
+               schedule: str | None = None) -> dict[str, Any]:
     """One episode rendered offscreen (``fps`` frames per simulated second) with the loads overlaid, written
-    as an H.264 MP4 to ``video``. Returns {"video", "frames", "steps", "fell"}."""
+    as an H.264 MP4 to ``video``; ``schedule`` ("T:SPEED,...") drives a commanded speed (docs/command.md): the
+    episode begins standing. Returns {"video", "frames", "steps", "fell"}."""
     from .gait import write_video
 
     run_dir = check_run(run_dir)
+    command = run_schedule(run_dir, schedule)
     policy = _policy(run_dir)
     probe = make_eval_env(run_dir, 10)
     dt = float(probe.unwrapped.dt)
     probe.close()
     steps = max(1, int(round(seconds / dt)))
     every = max(1, int(round(1.0 / (fps * dt))))
-    env = make_eval_env(run_dir, steps, render_mode="rgb_array", width=width, height=height, camera=camera)
+    env = make_eval_env(run_dir, steps, render_mode="rgb_array", width=width, height=height, camera=camera,
+                        **({} if command is None else {"command_schedule": command}))
     base = env.unwrapped
     body_weight = float(base.sim.body_weight)
     frames, fell, t = [], False, 0
