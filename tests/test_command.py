@@ -201,3 +201,20 @@ def test_play_schedule_needs_a_commanded_run(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         main(["play", str(run), "--video", str(tmp_path / "v.mp4"), "--schedule", "0:0.25"])
     assert e.value.code == 2 and "commanded speed" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("args, says", [(["--speed", "-0.1"], "-0.1"), (["--speed", "nan"], "nan"),
+                                        (["--speed", "0.9"], "0.9"), (["--schedule", "0:0.25,4:-1"], "speed"),
+                                        (["--speed", "0.2", "--schedule", "0:0.2"], "one of them")])
+def test_evaluate_refuses_bad_speeds_in_one_line(tmp_path, capsys, args, says):
+    from exocrutch.cli import main
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.yaml").write_text("env_id: ExoCrutch-v0\nenv_kwargs: {preset: gait_command}\n")
+    (run / "policy.pt").write_bytes(b"")
+    with pytest.raises(SystemExit) as e:
+        main(["evaluate", str(run), *args])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and err.startswith("error: ") and err.count("\n") == 1 and says in err
+    assert sorted(p.name for p in run.iterdir()) == ["config.yaml", "policy.pt"]  # nothing written

@@ -297,23 +297,35 @@ def evaluate(
                                    "e.g. min_step_length=0.15); repeatable"),
     overwrite: bool = typer.Option(False, "--overwrite", help="replace a committed (git-tracked) evaluation.json "
                                    "instead of writing evaluation.local.json beside it"),
+    speed: Optional[float] = typer.Option(None, help="a run trained with a commanded speed (gait_command): walk at "
+                                          "this speed [m/s]; writes evaluation_v<SPEED>.json"),
+    schedule: Optional[str] = typer.Option(None, help="a commanded run: this schedule T:SPEED,... from standing "
+                                           "(0 = stop), e.g. 0:0.25,8:0; writes evaluation_schedule.json"),
 ):
     """Table V metrics and the gait analysis of each run (deterministic policy); writes evaluation.json/.csv in
     the run folder, or evaluation.local.json/.csv beside a committed evaluation.json (results/...)."""
     from exocrutch.study import GaitCriteria, evaluate_run
-    from exocrutch.study.evaluate import LOCAL_STEM, check_run, tracked_by_git, write_evaluation
+    from exocrutch.study.evaluate import LOCAL_STEM, check_run, command_options, tracked_by_git, write_evaluation
+    from exocrutch.study.play import parse_schedule
 
     _at_least(episodes=(episodes, 1), steps=(steps, 1), weight=(weight, 0))
     seed_list = _numbers(seeds, int, "seeds")
+    if speed is not None and schedule is not None:
+        _fail("--speed and --schedule: give one of them")
+    stem = "evaluation" if speed is None and schedule is None else (
+        f"evaluation_v{speed:g}" if schedule is None else "evaluation_schedule")
     try:
         criteria = GaitCriteria.from_overrides(gait)
+        plan = None if schedule is None else parse_schedule(schedule)
+        commands = {}
         for r in runs:
             check_run(r)
+            commands[r] = command_options(Path(r), speed, plan)
         for r in runs:
             res = evaluate_run(r, episodes=episodes, seeds=seed_list, max_steps=steps, weight=weight,
-                               criteria=criteria, write=False)
-            committed = not overwrite and tracked_by_git(Path(r) / "evaluation.json")
-            written = write_evaluation(Path(r), res, LOCAL_STEM if committed else "evaluation")
+                               criteria=criteria, write=False, command=commands[r])
+            committed = not overwrite and tracked_by_git(Path(r) / f"{stem}.json")
+            written = write_evaluation(Path(r), res, stem.replace("evaluation", LOCAL_STEM, 1) if committed else stem)
             m, g = res["metrics"], res["gait"]
             typer.echo(f"{r}: crutch cost {m['crutch_cost']:.4f}, velocity error {m['velocity_mape']:.2f} %, "
                        f"orientation error {m['orientation_mape']:.2f} %, lateral {m['lateral_displacement']:.3f} m, "

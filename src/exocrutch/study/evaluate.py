@@ -387,6 +387,32 @@ def make_eval_env(run_dir: Path, max_steps: int = EPISODE_STEPS, **render_kwargs
     return env
 
 
+def command_options(run_dir: Path, speed: float | None = None, schedule=None) -> dict:
+    """The env options that evaluate a commanded run (docs/command.md) walking at one ``speed`` from a random
+    phase, or on a ``schedule`` ((t, speed), ...) from standing; {} for neither. EvaluationError in one line when the
+    run has no command or a speed is outside the speeds it was trained on."""
+    from exocrutch.envs.config import EnvConfigError, check_schedule
+    from exocrutch.envs.exo_env import task_config
+
+    if speed is None and schedule is None:
+        return {}
+    try:
+        cfg = task_config(**dict(load_run_config(run_dir).get("env_kwargs") or {}))
+        if not cfg.commanded:
+            raise EvaluationError(f"{run_dir}: a speed or schedule needs a run trained with a commanded speed "
+                                  "(preset gait_command)")
+        lo, hi = cfg.command_reference_speeds[0], cfg.command_reference_speeds[-1]
+        if schedule is not None:
+            return {"command_schedule": check_schedule(schedule, lo, hi)}
+        if not (math.isfinite(speed) and lo <= speed <= hi):
+            raise EvaluationError(f"speed {speed!r} m/s is not allowed: it must be in [{lo:g}, {hi:g}] m/s (the "
+                                  "speeds the run was trained on)")
+        return {"command_speeds": (float(speed), float(speed)), "command_change_interval": None,
+                "command_stand_share": 0.0, "command_stop_share": 0.0, "command_schedule": None}
+    except EnvConfigError as e:
+        raise EvaluationError(str(e)) from None
+
+
 def eval_seeds(episodes: int, seeds: Iterable[int] | None = None) -> list[int]:
     return [int(s) for s in seeds] if seeds else [EVAL_SEED_BASE + i for i in range(episodes)]
 
@@ -394,10 +420,11 @@ def eval_seeds(episodes: int, seeds: Iterable[int] | None = None) -> list[int]:
 def evaluate_run(run_dir: str | Path, episodes: int = 5, seeds: Iterable[int] | None = None,
                  max_steps: int = EPISODE_STEPS, weight: float = EVALUATION_CRUTCH_WEIGHT, write: bool = True,
                  progress: bool = True, save_trajectories: bool = False,
-                 criteria: GaitCriteria | None = None) -> dict[str, Any]:
+                 criteria: GaitCriteria | None = None, command: dict | None = None) -> dict[str, Any]:
     """Evaluate ``run_dir/policy.pt`` deterministically (mean action, frozen observation normalisation) over
     ``episodes`` episodes with fixed reset seeds, each with the gait analysis under ``criteria``; write
-    ``evaluation.json`` and ``evaluation.csv``."""
+    ``evaluation.json`` and ``evaluation.csv``. ``command``: env options of a commanded speed
+    (:func:`command_options`) for a run trained with one."""
     from exocrutch.ppo import load_policy
 
     criteria = criteria or GaitCriteria()
@@ -406,7 +433,7 @@ def evaluate_run(run_dir: str | Path, episodes: int = 5, seeds: Iterable[int] | 
         policy = load_policy(run_dir / "policy.pt")
     except Exception as e:  # noqa: BLE001 - CheckpointError and friends: one line
         raise EvaluationError(f"{run_dir}: {e}") from None
-    env = make_eval_env(run_dir, max_steps)
+    env = make_eval_env(run_dir, max_steps, **(command or {}))
     seed_list = eval_seeds(episodes, seeds)
     per_ep = []
     try:
