@@ -116,11 +116,11 @@ def test_stance_knee_sets_the_reference_knee_and_keeps_the_feet_planted():
     from exocrutch.model import JOINTS
 
     cfg = EnvConfig.from_preset("gait_frontal", stance_knee=20.0)
-    ref, crouched = reference_gait(cfg), reference_gait(EnvConfig.from_preset("gait_frontal"))
+    ref = reference_gait(cfg)
     stance = in_stance(ref.phase)
     knee = np.degrees(ref.joints[stance[:, 0], list(JOINTS).index("knee_r")])
-    old = np.degrees(crouched.joints[stance[:, 0], list(JOINTS).index("knee_r")])
-    assert knee.min() == pytest.approx(20.0, abs=0.5) and knee.mean() < old.mean() - 5
+    # gait_frontal's reference (pelvis_drop 5 cm, level): 35.4 deg mean in stance (docs/command.md)
+    assert knee.min() == pytest.approx(20.0, abs=0.5) and knee.mean() < 30.0
     for k in range(4):
         assert np.ptp(ref.points[stance[:, k], k, 1]) < 1e-3
     assert 0 < ref.root_drop.max() < 0.06  # the pelvis bobs over the planted supports
@@ -218,3 +218,14 @@ def test_evaluate_refuses_bad_speeds_in_one_line(tmp_path, capsys, args, says):
     err = capsys.readouterr().err
     assert e.value.code == 2 and err.startswith("error: ") and err.count("\n") == 1 and says in err
     assert sorted(p.name for p in run.iterdir()) == ["config.yaml", "policy.pt"]  # nothing written
+
+
+def test_eq6_rewards_the_speed_asked_at_each_step(sim):
+    _reset(sim)
+    for _ in range(60):  # into the initiation: the asked speed ramps up from 0
+        sim.step(np.zeros((1, sim.n_act)))
+    terms, q, _ = sim.step_outcome(np.zeros((1, sim.n_act)))
+    asked = sim.commander.desired_velocity()[0]
+    assert 0 < asked < 0.3 and q["desired_velocity"][0] == asked
+    cfg = sim.cfg
+    assert terms["walk"][0] == pytest.approx(cfg.scales["walk"] * np.exp(-cfg.c_walk * (q["x_velocity"][0] - asked) ** 2))
