@@ -495,8 +495,6 @@ def stress_runs(run_dirs: Sequence[Path], conds: Sequence[Condition], episodes: 
 
 def write_run(run_dir: Path, records: list[dict], meta: dict) -> dict[str, Any]:
     """``RUN/stress.json``: the settings, the policy's summary and every episode."""
-    from exocrutch.study.evaluate import _jsonable
-
     from exocrutch.envs.exo_env import task_config
     from exocrutch.study.evaluate import load_run_config
 
@@ -504,8 +502,41 @@ def write_run(run_dir: Path, records: list[dict], meta: dict) -> dict[str, Any]:
     summary = summarise_policy(records)
     result = {**meta, "run": run_dir.name, "preset": cfg.preset, "weight": cfg.w_crutch_reaction_force,
               **summary, "line": policy_line(summary), "episodes_detail": records}
-    (run_dir / "stress.json").write_text(json.dumps(_jsonable(result), indent=1))
+    save_result(run_dir / "stress.json", result)
     return result
+
+
+#: decimals kept in stress.json (small files for results/): 0.1 mm/s, 0.01 % BW
+DECIMALS = 4
+
+
+def save_result(path: Path, result: dict) -> None:
+    """``stress.json``: the summary as is, the episodes as one table (columns, rows), floats rounded."""
+    from exocrutch.study.evaluate import _jsonable
+
+    def rounded(x):
+        if isinstance(x, float):
+            return round(x, DECIMALS)
+        if isinstance(x, dict):
+            return {k: rounded(v) for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [rounded(v) for v in x]
+        return x
+
+    episodes = result["episodes_detail"]
+    columns = list(episodes[0]) if episodes else []
+    table = {"columns": columns, "rows": [[e[c] for c in columns] for e in episodes]}
+    body = rounded(_jsonable({**result, "episodes_detail": table}))
+    path.write_text(json.dumps(body, separators=(",", ":"), ensure_ascii=False))
+
+
+def load_result(path: Path) -> dict:
+    """A ``stress.json`` with its episodes as records again (either layout)."""
+    res = json.loads(Path(path).read_text())
+    table = res.get("episodes_detail")
+    if isinstance(table, dict):
+        res["episodes_detail"] = [dict(zip(table["columns"], row)) for row in table["rows"]]
+    return res
 
 
 def stress(target: str | Path, families: Sequence[str] | None = None, episodes: int = 5,

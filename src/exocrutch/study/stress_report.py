@@ -6,13 +6,12 @@ Everything is made from the runs' ``stress.json`` (:mod:`exocrutch.study.stress`
 from __future__ import annotations
 
 import csv
-import json
 from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
 
-from .stress import DIRECTIONS, FAMILIES, Condition, format_margin, run_batch
+from .stress import DIRECTIONS, FAMILIES, Condition, format_margin, load_result, run_batch
 
 CSV_COLUMNS = ("run", "weight", "condition", "family", "direction", "magnitude", "units", "episodes", "upright",
                "upright_share", "time_to_fall", "speed", "crutch_mean_bw", "crutch_peak_bw", "crutch_gait_share")
@@ -32,7 +31,7 @@ def load_results(runs: Sequence[Path]) -> dict[str, dict]:
     for r in runs:
         p = Path(r) / "stress.json"
         if p.is_file():
-            out[str(r)] = json.loads(p.read_text())
+            out[str(r)] = load_result(p)
     return out
 
 
@@ -71,20 +70,23 @@ def markdown(results: dict[str, dict], meta: dict) -> str:
     episodes upright; and the issue's independent check beside ours."""
     groups = _by_weight(results)
     fams = [f for f in FAMILIES if any(f in r["margins"] for r in results.values())]
-    head = ["run", "weight"] + (["kick (all directions)", "sideways kick"] if "kick" in fams else []) + \
+    head = ["run", "weight", "nominal upright"] + (["kick (all directions)", "sideways kick"] if "kick" in fams else []) + \
         [f.replace("_", " ") for f in fams if f != "kick"] + ["everyday upright", "everyday crutch gait"]
     lines = [f"# Stress suite: what each policy survives", "",
              f"{meta['episodes']} episodes per condition (reset seeds {meta['seed_base']}–"
              f"{meta['seed_base'] + meta['episodes'] - 1}, the same for every condition); a margin is the largest "
              f"magnitude survived in ≥ {100 * meta['survived_share']:.0f} % of episodes, every smaller one too "
              "(a range for the two-sided families). Everyday range: kicks ≤ 0.3 m/s in any direction, person mass "
-             "0.8–1.2, friction ≥ 0.5, slopes −4…+4°, latency ≤ 20 ms, sensor noise level ≤ 1. Families, units and "
+             "0.8–1.2, friction ≥ 0.5, slopes −4…+4°, latency ≤ 20 ms, sensor noise level ≤ 1. The same reset states "
+             "start every condition, so a policy that falls in a nominal episode mostly falls in that episode under "
+             "the perturbations too, and its margins sink with it. Families, units and "
              f"choices: docs/robustness.md. Wall time {meta['wall_seconds'] / 60:.1f} min with {meta['jobs']} "
              "processes.", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for w, group in groups.items():
         for res in sorted(group, key=lambda r: r["run"]):
             m = res["margins"]
-            cells = [res["run"], f"{w:g}"]
+            up, n = _counts([res], "nominal@0")
+            cells = [res["run"], f"{w:g}", f"{up}/{n}"]
             low = res.get("smallest", {})
             if "kick" in fams:
                 cells += [format_margin("kick", m["kick"], low.get("kick")),
@@ -127,9 +129,9 @@ def write_sweep(folder: Path, runs: Sequence[Path], results: dict[str, dict] | N
     (folder / "stress.md").write_text(markdown(results, meta))
     made = {"csv": folder / "stress.csv", "md": folder / "stress.md"}
     if pictures:
-        made["survival"] = plot_survival(results, folder / "stress_survival.png")
+        made["survival"] = _small_png(plot_survival(results, folder / "stress_survival.png"))
         if any("kick_by_direction" in r["margins"] for r in results.values()):
-            made["kick_polar"] = plot_kick_polar(results, folder / "stress_kick_polar.png")
+            made["kick_polar"] = _small_png(plot_kick_polar(results, folder / "stress_kick_polar.png"))
         fall = plot_fall(results, folder / "stress_fall.png")
         if fall is not None:
             made["fall"] = fall
@@ -269,7 +271,7 @@ def plot_fall(results: dict[str, dict], out: Path, frames: int = 6, seconds: flo
     rows = np.linspace(first, end - 1, frames).round().astype(int).tolist()
     model = sim.model_of(0)
     data = mujoco.MjData(model)
-    view = offscreen(model, data, 400, 400)
+    view = offscreen(model, data, 300, 300)
     images = []
     try:
         for r in rows:
@@ -280,7 +282,17 @@ def plot_fall(results: dict[str, dict], out: Path, frames: int = 6, seconds: flo
         view.free()
     title = (f"{run}: a fall under {c.key} (episode seed {seed}, fell at {tr.duration:.2f} s; "
              f"{'gravity tilted: the floor is drawn level' if c.family == 'slope' else 'side view'})")
-    return plot_strip(images, [(r + 1) * dt for r in rows], [loaded_supports(ga, r) for r in rows], out, title)
+    plot_strip(images, [(r + 1) * dt for r in rows], [loaded_supports(ga, r) for r in rows], out, title)
+    return _small_png(out)
+
+
+def _small_png(path: Path) -> Path:
+    """A rendered picture in 256 colours (a third of the bytes, for results/)."""
+    from PIL import Image
+
+    with Image.open(path) as im:
+        im.convert("RGB").quantize(256).save(path, optimize=True)
+    return path
 
 
 # =============================================================================================
