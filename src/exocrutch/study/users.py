@@ -26,7 +26,7 @@ from .gaitanalysis import GaitCriteria, analyse
 GRAVITY = 9.81  # m/s², MuJoCo's default, the model's
 #: columns of users.csv, in order
 COLUMNS = ("run", "trained_w", "user", "split", "height", "mass", "sex", "bmi", "episodes", "crutch_gait",
-           "crutch_gait_episodes", "falls", "mean_velocity", "crutch_load_user_bw", "crutch_load_system_bw",
+           "crutch_gait_episodes", "falls", "seconds", "mean_velocity", "crutch_load_user_bw", "crutch_load_system_bw",
            "crutch_cost", "failed")
 
 
@@ -53,7 +53,8 @@ def evaluate_user(policy, run_dir: Path, user: User | None, seeds: Sequence[int]
             "sex": None if user is None else user.sex, "bmi": None if user is None else round(user.bmi, 2),
             "episodes": len(episodes), "crutch_gait": all(e["crutch_gait"] for e in episodes),
             "crutch_gait_episodes": sum(bool(e["crutch_gait"]) for e in episodes),
-            "falls": int(sum(e["fell"] for e in episodes)), "mean_velocity": mean("mean_velocity"),
+            "falls": int(sum(e["fell"] for e in episodes)), "seconds": mean("duration"),
+            "mean_velocity": mean("mean_velocity"),
             "crutch_load_user_bw": 100.0 * mean("crutch_force_mean_n") / (human * GRAVITY),
             "crutch_load_system_bw": mean("crutch_force_mean_bw"), "crutch_cost": mean("crutch_cost"),
             "failed": " ".join(failed)}
