@@ -180,7 +180,7 @@ def test_env_builds_the_users_model_and_solves_its_reference_gait_with_stance_su
     base = EnvConfig.from_preset("gait")
     assert M.total_mass(model) != pytest.approx(M.total_mass(compiled_model(base)), abs=1.0)
     assert compiled_model(EnvConfig.from_preset("gait", user_height=1.55, user_mass=70.0, user_sex="f")) is model
-    assert reference_gait(EnvConfig.from_preset("gait", user_height=1.55, user_mass=70.0, user_sex="m")) is not ref
+    assert compiled_model(EnvConfig.from_preset("gait", user_height=1.55, user_mass=70.0, user_sex="m")) is not model
     d = mujoco.MjData(model)
     for phase in np.linspace(0, 1, 16, endpoint=False):
         pose(model, d, ref, phase)
