@@ -229,3 +229,20 @@ def test_eq6_rewards_the_speed_asked_at_each_step(sim):
     assert 0 < asked < 0.3 and q["desired_velocity"][0] == asked
     cfg = sim.cfg
     assert terms["walk"][0] == pytest.approx(cfg.scales["walk"] * np.exp(-cfg.c_walk * (q["x_velocity"][0] - asked) ** 2))
+
+
+def test_viewer_keys_change_the_command(sim):
+    from exocrutch.study.play import KEY_FASTER, KEY_SLOWER, KEY_WALK_STOP, _apply_key, speed_after_key
+
+    assert speed_after_key(KEY_FASTER, 0.3, 0.3, 0.15, 0.45) == pytest.approx(0.35)
+    assert speed_after_key(KEY_FASTER, 0.45, 0.45, 0.15, 0.45) == 0.45
+    assert speed_after_key(KEY_SLOWER, 0.15, 0.15, 0.15, 0.45) == 0.15
+    assert speed_after_key(KEY_WALK_STOP, 0.3, 0.3, 0.15, 0.45) == 0.0
+    assert speed_after_key(KEY_WALK_STOP, 0.0, 0.3, 0.15, 0.45) == 0.3
+    _reset(sim)
+    _apply_key(sim.commander, KEY_FASTER)
+    sim.step(np.zeros((1, sim.n_act)))
+    assert sim.observation()[0, -2] == pytest.approx(0.35)  # and it holds: the schedule's stop is dropped
+    for _ in range(200):
+        sim.step(np.zeros((1, sim.n_act)))
+    assert sim.observation()[0, -2] == pytest.approx(0.35)

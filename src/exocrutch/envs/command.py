@@ -178,6 +178,15 @@ class Commander:
         y, vy = ref.pelvis_lateral(sim.phase[i])
         s[sim.q0 + 1], s[sim.v0 + 1] = y, vy * ref.period / self.period(self.speed[i])
 
+    def set_command(self, i: int, speed: float) -> None:
+        """Copy ``i``'s command is ``speed`` [m/s] (0: stop; else within ``command_reference_speeds``) from its
+        current step on, its schedule dropped (the live viewer's keys, ``study.play``)."""
+        lo, hi = self.grid[0], self.grid[-1]
+        if not (speed == 0 or lo <= speed <= hi):
+            raise ValueError(f"speed {speed!r} m/s is not 0 or in [{lo:g}, {hi:g}] m/s")
+        self._times[i], self._speeds[i] = np.array([self.elapsed[i]]), np.array([float(speed)])
+        self.command[i] = float(speed)
+
     def _command_at(self, i: int) -> float:
         """Copy ``i``'s command at its current step: the last schedule entry at or before it (0 before the first)."""
         k = np.searchsorted(self._times[i], self.elapsed[i], side="right") - 1

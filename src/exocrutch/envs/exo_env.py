@@ -228,7 +228,9 @@ class ExoCrutchEnv(gym.Env):
         if self.render_mode == "human":
             if self.viewer is None:
                 # the scene alone, as Gymnasium's viewer; Tab / Shift+Tab show MuJoCo's panels
-                self.viewer = open_viewer(self.model, self.data, show_left_ui=False, show_right_ui=False)
+                keys = getattr(self, "key_callback", None)  # set by `exocrutch play` (a commanded speed)
+                self.viewer = open_viewer(self.model, self.data, show_left_ui=False, show_right_ui=False,
+                                          **({} if keys is None else {"key_callback": keys}))
                 self._show()  # the first frame: the viewer has set up its own camera by then
                 self._aim_viewer(camera)
             else:

@@ -99,6 +99,23 @@ def run_schedule(run_dir: Path, text: str | None):
         raise EvaluationError(str(e).replace("command_schedule", "--schedule")) from None
 
 
+#: the live viewer's keys for a commanded speed (GLFW key codes): faster, slower, walk / stop
+KEY_FASTER, KEY_SLOWER, KEY_WALK_STOP = 265, 264, 32  # up arrow, down arrow, space
+SPEED_KEY_STEP = 0.05  # m/s per key press
+
+
+def speed_after_key(key: int, command: float, walking_speed: float, lo: float, hi: float) -> float:
+    """The command after ``key``: up/down change it by ``SPEED_KEY_STEP`` within [lo, hi] (from a stop, up walks at
+    ``lo``), space stops a walk or walks again at ``walking_speed``; other keys leave it."""
+    if key == KEY_WALK_STOP:
+        return 0.0 if command > 0 else walking_speed
+    if key == KEY_FASTER:
+        return float(min(max(command + SPEED_KEY_STEP, lo), hi))
+    if key == KEY_SLOWER and command > 0:
+        return float(max(command - SPEED_KEY_STEP, lo))
+    return command
+
+
 def _policy(run_dir: Path):
     from exocrutch.ppo import load_policy
 
@@ -118,6 +135,9 @@ def play_live(run_dir: str | Path, seconds: float = 20.0, seed: int = EVAL_SEED_
     policy = _policy(run_dir)
     env = make_eval_env(run_dir, render_mode="human", **({} if command is None else {"command_schedule": command}))
     base = env.unwrapped
+    keys: list[int] = []  # pressed in the viewer's thread, applied here between steps
+    if base.config.commanded:
+        base.key_callback = keys.append
     steps = max(1, int(round(seconds / base.dt)))
     body_weight = float(base.sim.body_weight)
     episodes, t = 0, 0
@@ -129,6 +149,8 @@ def play_live(run_dir: str | Path, seconds: float = 20.0, seed: int = EVAL_SEED_
             while not done and t < steps and base.viewer.is_running():
                 with base.viewer.lock():  # shown at the step's sync
                     label_loads(base.viewer.user_scn, base.data, body_weight)
+                while keys:  # up/down: faster/slower, space: walk/stop (docs/command.md)
+                    _apply_key(base.sim.commander, keys.pop(0))
                 obs, _, term, trunc, _ = env.step(policy.act(np.asarray(obs), deterministic=True))
                 done, t = term or trunc, t + 1
             if not base.viewer.is_running():
@@ -177,3 +199,10 @@ def play_video(run_dir: str | Path, video: str | Path, seconds: float = 20.0, se
     video.parent.mkdir(parents=True, exist_ok=True)
     write_video(video, frames, fps)
     return {"video": video, "frames": len(frames), "steps": t, "fell": fell}
+
+
+def _apply_key(commander, key: int) -> None:
+    grid = commander.grid
+    new = speed_after_key(key, float(commander.command[0]), float(commander.speed[0]), grid[0], grid[-1])
+    if new != commander.command[0]:
+        commander.set_command(0, new)
