@@ -15,15 +15,18 @@ from .stress import DIRECTIONS, FAMILIES, Condition, format_margin, load_result,
 
 CSV_COLUMNS = ("run", "weight", "condition", "family", "direction", "magnitude", "units", "episodes", "upright",
                "upright_share", "time_to_fall", "speed", "crutch_mean_bw", "crutch_peak_bw", "crutch_gait_share")
-#: the conditions of the issue's independent check (10 s episodes, its own rollout code), for the comparison
-CHECK = (("nominal@0", "nominal", "20/20"), ("kick/forward@0.3", "kick +0.3 m/s forward", "19/20"),
+#: the conditions of the issue's independent check (10 s episodes, its own rollout code), per preset: (condition,
+#: in words, the check's episodes upright)
+CHECK = {"gait_frontal": (("nominal@0", "nominal", "20/20"), ("kick/forward@0.3", "kick +0.3 m/s forward", "19/20"),
          ("kick/back@0.3", "kick 0.3 m/s backward", "19/20"), ("kick/left@0.3", "kick 0.3 m/s sideways", "15/20"),
          ("kick/right@0.3", "kick 0.3 m/s sideways (right)", "15/20"),
          ("kick/left@0.45", "kick 0.45 m/s sideways (check: 0.4 m/s)", "6/20"),
          ("body_mass@0.85", "every body's mass × 0.85", "1/20"), ("body_mass@1.15", "every body's mass × 1.15", "12/20"),
          ("person_mass@0.85", "the person's mass × 0.85", "(1/20 for every body)"),
          ("slope@3", "uphill 3°", "5/20"), ("slope@-3", "downhill 3°", "20/20"),
-         ("friction@0.5", "friction 0.5", "18/20"), ("latency@10", "latency 10 ms", "20/20"))
+         ("friction@0.5", "friction 0.5", "18/20"), ("latency@10", "latency 10 ms", "20/20")),
+         "gait": (("body_mass@0.85", "every body's mass × 0.85", "6/20"),
+                  ("body_mass@1.15", "every body's mass × 1.15", "16/20"))}
 
 
 def load_results(runs: Sequence[Path]) -> dict[str, dict]:
@@ -105,9 +108,12 @@ def markdown(results: dict[str, dict], meta: dict) -> str:
             up, n = _counts(group, key)
             cells.append(f"{up}/{n}" if n else "")
         lines.append(f"| {key} | " + " | ".join(cells) + " |")
-    lines += ["", "## Beside the issue's independent check (issue 28: ten gait_frontal policies, 10 s episodes)", "",
+    preset = next(iter(results.values())).get("preset")
+    if preset not in CHECK:
+        return "\n".join(lines) + "\n"
+    lines += ["", f"## Beside the issue's independent check (issue 28: the ten {preset} policies, 10 s episodes)", "",
               "| condition | this suite (all policies) | the check |", "|---|---|---|"]
-    for key, text, theirs in CHECK:
+    for key, text, theirs in CHECK[preset]:
         up, n = _counts(list(results.values()), key)
         if n:
             lines.append(f"| {text} | {up}/{n} | {theirs} |")
