@@ -183,7 +183,6 @@ def test_bad_family_names_and_magnitudes_exit_2_with_one_line(args, word, capsys
 
 
 def test_stress_command_writes_the_runs_file(capsys, tmp_path):
-    import json
     import shutil
     from pathlib import Path
 
@@ -193,7 +192,9 @@ def test_stress_command_writes_the_runs_file(capsys, tmp_path):
     code, out, err = _cli([str(tmp_path), "--families", "latency", "--magnitudes", "latency=20", "--episodes", "1",
                            "--jobs", "1", "--no-pictures"], capsys)
     assert code == 0, err
-    res = json.loads((tmp_path / "stress.json").read_text())
+    from exocrutch.study.stress import load_result
+
+    res = load_result(tmp_path / "stress.json")
     assert [c["condition"] for c in res["conditions"]] == ["nominal@0", "latency@20"]
     assert res["margins"]["latency"] in (0.0, 20.0) and "latency" in out
     ep = res["episodes_detail"][0]
