@@ -103,3 +103,25 @@ def test_init_policy_starts_from_the_saved_weights(tmp_path):
     with pytest.raises(ConfigError, match="init_policy"):  # another network shape
         train(PPOConfig.from_yaml(preset_path("tuned"), total_iterations=1, init_policy=str(first),
                                   hidden_sizes=[32], update_impl="autograd", **small), tmp_path / "c")
+
+
+def test_a_lighter_person_is_simulated_light_but_observed_through_the_nominal_model():
+    """The device is not told the person's mass: physics and loads follow the true body, the observation's CoM
+    inertia (masses included) the controller's nominal model."""
+    from exocrutch.envs.core import OBSERVED_BODIES, Sim, observation_layout
+    from exocrutch.envs.perturb import Perturbation, Perturber
+
+    cfg = EnvConfig.from_preset("tuned")
+    sim = Sim(cfg, num_envs=2)
+    perturber = Perturber(sim)
+    for i, p in enumerate([Perturbation(), Perturbation(person_mass=0.8)]):
+        sim.reset_state(i, np.random.default_rng(0))
+        perturber.reset(i, p)
+    assert sim.body_weights[1] < 0.9 * sim.body_weights[0]
+    assert sim.model_of(1).body_mass.sum() < 0.9 * sim.model.body_mass.sum()
+    layout = observation_layout(sim.n_act, sim.has_clock, sim.joints)
+    names = [name for name, _, _ in layout]
+    start = sum(size for _, size, _ in layout[:names.index("com_inertia")])
+    masses = sim.observation()[:, start:start + 10 * len(OBSERVED_BODIES)].reshape(2, -1, 10)[:, :, 9]
+    np.testing.assert_array_equal(masses[0], masses[1])
+    np.testing.assert_allclose(masses[0], sim.model.body_mass[sim._observed_ids])

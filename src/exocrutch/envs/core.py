@@ -197,6 +197,10 @@ class Sim:
         self._datas = [mujoco.MjData(m) for _ in range(self.num_threads)]
         self._scratch = mujoco.MjData(m)  # derived quantities (CoM inertia/velocity) are computed here
         self._models = [m] * self.n  # per copy: a perturbed copy gets its own model (set_copy_model)
+        #: per copy, the controller's model of the body: the observation's CoM inertia and velocity are computed
+        #: with it. A perturbed person is simulated with their true masses, but a device does not weigh its
+        #: user's segments: it observes through the model it was configured with (docs/robustness.md)
+        self._observed_models = [m] * self.n
         self.xfrc = None  # (N, nbody, 6) external forces on the bodies during the next step, or None (none)
         self.state = np.zeros((self.n, self.nstate))
         self._ctrl = np.zeros((self.n, cfg.frame_skip, m.nu))
@@ -381,10 +385,13 @@ class Sim:
         self._compute_derived(ok)
         return unstable
 
-    def set_copy_model(self, i: int, model: mujoco.MjModel) -> None:
+    def set_copy_model(self, i: int, model: mujoco.MjModel, observed: mujoco.MjModel | None = None) -> None:
         """Simulate copy ``i`` with ``model`` (an edited copy of ``self.model``, same sizes; ``mj_setConst`` already
-        called after mass edits) from the next step; its body weight follows the model's mass and gravity."""
+        called after mass edits) from the next step; its body weight follows the model's mass and gravity.
+        ``observed``: the controller's model of the body, whose masses the observation's CoM inertia and velocity
+        use (None: ``model`` itself, a controller configured for this body)."""
         self._models[i] = model
+        self._observed_models[i] = model if observed is None else observed
         self.body_weights[i] = total_mass(model) * float(np.linalg.norm(model.opt.gravity))
 
     def model_of(self, i: int) -> mujoco.MjModel:
@@ -400,13 +407,18 @@ class Sim:
             mujoco.mj_comPos(m, d)
             mujoco.mj_comVel(m, d)
             self.com[i] = d.subtree_com[0]
-            self._derived[i, :10 * len(OBSERVED_BODIES)] = d.cinert[self._observed_ids].ravel()
-            self._derived[i, 10 * len(OBSERVED_BODIES):] = d.cvel[self._observed_ids].ravel()
             if self.ref is not None:
                 self.support_places[i] = support_places(m, d)
                 spheres = d.geom_xpos[self.idx.spring_geoms[:8]]
                 self.foot_sphere_xy[i] = spheres[:, :2]
                 self.sole_height[i] = (spheres[:, 2] - self._sphere_radius).reshape(2, 4).min(axis=1)
+            if self._observed_models[i] is not m:  # the same state through the controller's model
+                m = self._observed_models[i]
+                mujoco.mj_kinematics(m, d)
+                mujoco.mj_comPos(m, d)
+                mujoco.mj_comVel(m, d)
+            self._derived[i, :10 * len(OBSERVED_BODIES)] = d.cinert[self._observed_ids].ravel()
+            self._derived[i, 10 * len(OBSERVED_BODIES):] = d.cvel[self._observed_ids].ravel()
 
     # ------------------------------------------------------------------ observation / quantities
     def observation(self) -> np.ndarray:

@@ -244,7 +244,10 @@ class Perturber:
         self.perturbations[i] = p
         self.t[i] = 0
         self._rngs[i] = rng
-        self.sim.set_copy_model(i, perturbed_model(self.sim, p) if p.edits_model else self.sim.model)
+        # the controller observes through the nominal model: it is not told the person's mass, the floor or the
+        # motors (only the CoM inertia and velocity depend on the model, and of the edits only the masses change it)
+        self.sim.set_copy_model(i, perturbed_model(self.sim, p) if p.edits_model else self.sim.model,
+                                observed=self.sim.model)
         need = max(q.latency_steps for q in self.perturbations) + 1
         if need > self._history.shape[1]:
             self._history = np.concatenate(

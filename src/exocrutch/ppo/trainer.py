@@ -379,13 +379,48 @@ def timed(job: Callable[[], dict]) -> Callable[[], tuple[dict, float]]:
     return run
 
 
+def _make_learner(cfg: PPOConfig, spec, num_envs: int, ckpt: dict | None) -> tuple[Learner, tuple]:
+    """The learner (fresh, started from ``init_policy``, or restored from ``ckpt``) and (start iteration, env
+    steps, episode keys)."""
+    learner = Learner(cfg, spec, num_envs)
+    if ckpt is None and cfg.init_policy is not None:
+        _start_from_policy(learner, spec, cfg.init_policy)
+    return learner, (_restore(ckpt, spec, learner) if ckpt is not None else (0, 0, []))
+
+
+def _resume_point(ckpt: dict | None, start: int) -> tuple[int, list]:
+    """The iteration whose deterministic reset the envs start from, and the actions to replay after it (a Ctrl-C
+    resume point; none otherwise)."""
+    if ckpt is not None and "replay_actions" in ckpt:
+        return int(ckpt["replay_from"]), list(np.asarray(ckpt["replay_actions"], np.float32))
+    return start, []
+
+
+def _interrupted(cfg: PPOConfig, run_dir: Path, iteration: int, saved: int | None) -> "TrainingInterrupted":
+    how = (f"continue from its checkpoint of iteration {saved}: exocrutch train --resume {run_dir}"
+           if saved is not None else "no checkpoint was written yet, so there is nothing to resume")
+    return TrainingInterrupted(f"training stopped in iteration {iteration} of {cfg.total_iterations}; {how}")
+
+
+def _iteration_row(it: int, steps: int, rollout, losses: dict, update_s: float, t_start: float,
+                   t_iteration: float) -> dict:
+    """Iteration ``it``'s line of progress.csv."""
+    t_done = time.perf_counter()
+    return {"iteration": it, "env_steps": steps, **rollout.episodes, **losses, "time_s": t_done - t_start,
+            "sps": rollout.num_samples / (t_done - t_iteration), "sim_s": rollout.sim_s, "policy_s": rollout.policy_s,
+            "update_s": update_s}
+
+
+def _stop_state(it: int, steps: int, collector: RolloutCollector, learner: Learner) -> dict:
+    """What a Ctrl-C before the next checkpoint writes: the learner after iteration ``it``."""
+    return {"iteration": it, "env_steps": steps, "episode_keys": list(collector.episodes.keys),
+            "learner": copy.deepcopy(learner.state_dict())}
+
+
 def _train(cfg: PPOConfig, run_dir: Path, envs: gym.vector.VectorEnv, ckpt: dict | None,
            callback: Callback | None) -> Path:
     autoreset, spec = _check_spaces(envs, cfg)
-    learner = Learner(cfg, spec, envs.num_envs)
-    if ckpt is None and cfg.init_policy is not None:
-        _start_from_policy(learner, spec, cfg.init_policy)
-    start, env_steps, episode_keys = _restore(ckpt, spec, learner) if ckpt is not None else (0, 0, [])
+    learner, (start, env_steps, episode_keys) = _make_learner(cfg, spec, envs.num_envs, ckpt)
     collector = RolloutCollector(envs, autoreset, cfg.num_steps, cfg.log_episode_means, episode_keys)
     log = RunLog(run_dir, cfg, autoreset, start, resumed=ckpt is not None)  # run_dir is written from here on
 
@@ -400,11 +435,9 @@ def _train(cfg: PPOConfig, run_dir: Path, envs: gym.vector.VectorEnv, ckpt: dict
         reset_at, since_reset, stop = iteration, [], None
 
     # the Ctrl-C resume point (module docstring): the envs' last reset, the actions since, the learner after them
-    reset_at, since_reset, stop = start, [], None
-    if ckpt is not None and "replay_actions" in ckpt:  # resuming from one: the envs as they were, then the learner
-        reset_at, since_reset = int(ckpt["replay_from"]), list(np.asarray(ckpt["replay_actions"], np.float32))
+    (reset_at, since_reset), stop = _resume_point(ckpt, start), None
     reset_envs(reset_at)
-    for actions in since_reset:
+    for actions in since_reset:  # resuming from a Ctrl-C: the envs as they were, then the learner
         collector.replay(actions)
     if since_reset:
         _restore(ckpt, spec, learner)  # after the replay: the global RNGs an env may draw from, too
@@ -416,19 +449,14 @@ def _train(cfg: PPOConfig, run_dir: Path, envs: gym.vector.VectorEnv, ckpt: dict
     def finish(it: int, rollout, update: tuple[dict, float], t_iteration: float, steps: int) -> bool:
         """Iteration ``it``'s log row, checkpoint and callback; False: stop."""
         nonlocal saved, stop
-        losses, update_s = update
-        t_done = time.perf_counter()
-        row = {"iteration": it, "env_steps": steps, **rollout.episodes, **losses,
-               "time_s": t_done - t_start, "sps": rollout.num_samples / (t_done - t_iteration),
-               "sim_s": rollout.sim_s, "policy_s": rollout.policy_s, "update_s": update_s}
+        row = _iteration_row(it, steps, rollout, *update, t_start, t_iteration)
         log.write(row)
         if cfg.checkpoint_every and it % cfg.checkpoint_every == 0:
             checkpoint(it)
             saved = it
         elif cfg.checkpoint_every and not cfg.async_update:  # a Ctrl-C before the next checkpoint keeps this
             since_reset.append(rollout.actions)
-            stop = {"iteration": it, "env_steps": steps, "episode_keys": list(collector.episodes.keys),
-                    "learner": copy.deepcopy(learner.state_dict())}
+            stop = _stop_state(it, steps, collector, learner)
         return callback is None or callback(it, row) is not False
 
     try:
@@ -459,10 +487,7 @@ def _train(cfg: PPOConfig, run_dir: Path, envs: gym.vector.VectorEnv, ckpt: dict
             with ignore_interrupts():
                 _save_stop(run_dir, cfg, stop, learner, reset_at, since_reset)
             saved = stop["iteration"]
-        how = (f"continue from its checkpoint of iteration {saved}: exocrutch train --resume {run_dir}"
-               if saved is not None else "no checkpoint was written yet, so there is nothing to resume")
-        raise TrainingInterrupted(f"training stopped in iteration {iteration} of {cfg.total_iterations}; "
-                                  f"{how}") from None
+        raise _interrupted(cfg, run_dir, iteration, saved) from None
     finally:
         if background is not None:
             background.shutdown(wait=True)  # an update still running finishes before the weights are saved
