@@ -199,6 +199,13 @@ def test_stress_command_writes_the_runs_file(capsys, tmp_path):
     assert res["margins"]["latency"] in (0.0, 20.0) and "latency" in out
     ep = res["episodes_detail"][0]
     assert ep["seed"] == 30_000 and (ep["upright"] or ep["time_to_fall"] > 0)
+    # another family later: the run keeps the first one's episodes (same seeds), the nominal ones run again
+    code, out, err = _cli([str(tmp_path), "--families", "noise", "--magnitudes", "noise=1", "--episodes", "1",
+                           "--jobs", "1", "--no-pictures"], capsys)
+    assert code == 0, err
+    both = load_result(tmp_path / "stress.json")
+    assert sorted(c["condition"] for c in both["conditions"]) == ["latency@20", "noise@1", "nominal@0"]
+    assert both["families"] == ["latency", "noise"] and len(both["episodes_detail"]) == 3
 
 
 def test_report_gains_a_robustness_section_only_when_the_suite_has_run(tmp_path):

@@ -539,6 +539,21 @@ def load_result(path: Path) -> dict:
     return res
 
 
+def kept_families(run_dir: Path, records: list[dict], meta: dict) -> tuple[list[dict], dict]:
+    """``records`` of a rerun of some families, plus the episodes of the other families in the run's
+    ``stress.json`` when it used the same reset seeds, episodes and quick setting; the meta follows (the families
+    of both, the wall time of both)."""
+    path = run_dir / "stress.json"
+    old = load_result(path) if path.is_file() else None
+    if old is None or any(old.get(k) != meta[k] for k in ("seed_base", "episodes", "quick")):
+        return records, meta
+    rerun = {r["family"] for r in records} | {"nominal"}
+    kept = [r for r in old["episodes_detail"] if r["family"] not in rerun]
+    families = list(dict.fromkeys(list(old.get("families") or []) + meta["families"]))
+    return kept + records, {**meta, "families": families, "seconds": {**old.get("seconds", {}), **meta["seconds"]},
+                            "wall_seconds": float(old.get("wall_seconds") or 0.0) + meta["wall_seconds"]}
+
+
 def stress(target: str | Path, families: Sequence[str] | None = None, episodes: int = 5,
            seed: int = STRESS_SEED_BASE, jobs: int = 2, quick: bool = False,
            magnitudes: dict[str, Sequence[float]] | None = None, weights: Sequence[float] | None = None,
@@ -576,6 +591,9 @@ def stress(target: str | Path, families: Sequence[str] | None = None, episodes: 
     meta = {"seed_base": seed, "episodes": episodes, "families": list(families or FAMILIES), "quick": quick,
             "survived_share": SURVIVED, "wall_seconds": wall, "jobs": jobs, "policies": len(runs),
             "seconds": {c.family: seconds_of(c) for c in conds}}
+    if families:  # some families again: each run keeps its other families' episodes of the same seeds
+        for r in runs:
+            records[str(r)], meta = kept_families(r, records[str(r)], meta)
     results = {str(r): write_run(r, records[str(r)], meta) for r in runs}
     if folder is not None:
         from .stress_report import write_sweep
