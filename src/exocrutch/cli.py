@@ -561,6 +561,8 @@ def stress(
     pictures: bool = typer.Option(True, help="draw the survival, kick-polar and fall-strip pictures"),
     from_files: bool = typer.Option(False, "--from-files", help="no simulation: the tables and pictures again "
                                     "from the runs' stress.json"),
+    overwrite: bool = typer.Option(False, "--overwrite", help="replace committed (git-tracked) stress files instead "
+                                   "of writing stress.local.* beside them"),
 ):
     """What each policy survives: kicks, pushes, another person's mass, friction, slopes, latency, sensor noise,
     motor strength (docs/robustness.md); writes RUN/stress.json and, for a sweep, stress.csv/.md and pictures."""
@@ -572,7 +574,7 @@ def stress(
         check_families(names or [])
         mags = parse_magnitudes(magnitudes) if magnitudes else None
         res = run_stress(target, names, episodes, seed, jobs, quick, mags, _numbers(weights, float, "weights"),
-                         out, pictures=pictures, simulate=not from_files)
+                         out, pictures=pictures, simulate=not from_files, overwrite=overwrite)
     except (StressError, *_study_errors()) as e:
         _fail(str(e))
     for run, r in res["runs"].items():

@@ -493,8 +493,19 @@ def stress_runs(run_dirs: Sequence[Path], conds: Sequence[Condition], episodes: 
     return out
 
 
-def write_run(run_dir: Path, records: list[dict], meta: dict) -> dict[str, Any]:
-    """``RUN/stress.json``: the settings, the policy's summary and every episode."""
+#: what the suite writes beside a committed (git-tracked) file instead of replacing it: stress.local.json, ...
+LOCAL = ".local"
+
+
+def local_suffix(path: Path, overwrite: bool) -> str:
+    """"" to write ``path`` itself; :data:`LOCAL` when it is a committed result and not ``overwrite``."""
+    from exocrutch.study.evaluate import tracked_by_git
+
+    return "" if overwrite or not tracked_by_git(path) else LOCAL
+
+
+def write_run(run_dir: Path, records: list[dict], meta: dict, suffix: str = "") -> dict[str, Any]:
+    """``RUN/stress.json`` (``stress<suffix>.json``): the settings, the policy's summary and every episode."""
     from exocrutch.envs.exo_env import task_config
     from exocrutch.study.evaluate import load_run_config
 
@@ -502,7 +513,7 @@ def write_run(run_dir: Path, records: list[dict], meta: dict) -> dict[str, Any]:
     summary = summarise_policy(records)
     result = {**meta, "run": run_dir.name, "preset": cfg.preset, "weight": cfg.w_crutch_reaction_force,
               **summary, "line": policy_line(summary), "episodes_detail": records}
-    save_result(run_dir / "stress.json", result)
+    save_result(run_dir / f"stress{suffix}.json", result)
     return result
 
 
@@ -558,10 +569,11 @@ def stress(target: str | Path, families: Sequence[str] | None = None, episodes: 
            seed: int = STRESS_SEED_BASE, jobs: int = 2, quick: bool = False,
            magnitudes: dict[str, Sequence[float]] | None = None, weights: Sequence[float] | None = None,
            out_dir: str | Path | None = None, progress: bool = True, pictures: bool = True,
-           simulate: bool = True) -> dict[str, Any]:
+           simulate: bool = True, overwrite: bool = False) -> dict[str, Any]:
     """The suite on a run folder or a sweep folder (its runs of ``weights``, all by default): writes each run's
     ``stress.json`` and, for a sweep (or ``out_dir``), ``stress.csv``, ``stress.md`` and the pictures; with
-    ``simulate`` false only the last three, from the runs' ``stress.json``."""
+    ``simulate`` false only the last three, from the runs' ``stress.json``. Beside a committed file (results/) it
+    writes ``stress.local.*`` instead, unless ``overwrite``."""
     from exocrutch.study.sweep import sweep_runs
 
     if episodes < 1:
@@ -576,13 +588,14 @@ def stress(target: str | Path, families: Sequence[str] | None = None, episodes: 
     if not runs:
         raise StressError(f"{target}: no run with a policy.pt")
     folder = Path(out_dir) if out_dir is not None else (None if single else target)
+    sweep_suffix = local_suffix((folder or target) / "stress.md", overwrite)
     if not simulate:
         from .stress_report import load_results, write_sweep
 
         results = load_results(runs)
         if not results:
             raise StressError(f"{target}: no run has a stress.json yet (run the suite first)")
-        write_sweep(folder or target, runs, results, pictures=pictures)
+        write_sweep(folder or target, runs, results, pictures=pictures, suffix=sweep_suffix)
         wall = float(next(iter(results.values())).get("wall_seconds") or 0.0)  # of the run that made them
         return {"wall_seconds": wall, "runs": results, "out_dir": folder or target}
     t0 = time.perf_counter()
@@ -594,9 +607,9 @@ def stress(target: str | Path, families: Sequence[str] | None = None, episodes: 
     if families:  # some families again: each run keeps its other families' episodes of the same seeds
         for r in runs:
             records[str(r)], meta = kept_families(r, records[str(r)], meta)
-    results = {str(r): write_run(r, records[str(r)], meta) for r in runs}
+    results = {str(r): write_run(r, records[str(r)], meta, local_suffix(r / "stress.json", overwrite)) for r in runs}
     if folder is not None:
         from .stress_report import write_sweep
 
-        write_sweep(folder, runs, results, meta, pictures=pictures)
+        write_sweep(folder, runs, results, meta, pictures=pictures, suffix=sweep_suffix)
     return {"wall_seconds": wall, "runs": results, "out_dir": folder}

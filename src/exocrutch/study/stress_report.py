@@ -30,11 +30,14 @@ CHECK = {"gait_frontal": (("nominal@0", "nominal", "20/20"), ("kick/forward@0.3"
 
 
 def load_results(runs: Sequence[Path]) -> dict[str, dict]:
+    """Each run's suite results: its ``stress.local.json`` (a local run beside a committed file) if there is one,
+    else its ``stress.json``."""
     out = {}
     for r in runs:
-        p = Path(r) / "stress.json"
-        if p.is_file():
-            out[str(r)] = load_result(p)
+        for name in ("stress.local.json", "stress.json"):
+            if (Path(r) / name).is_file():
+                out[str(r)] = load_result(Path(r) / name)
+                break
     return out
 
 
@@ -121,24 +124,25 @@ def markdown(results: dict[str, dict], meta: dict) -> str:
 
 
 def write_sweep(folder: Path, runs: Sequence[Path], results: dict[str, dict] | None = None, meta: dict | None = None,
-                pictures: bool = True) -> dict[str, Path]:
-    """``stress.csv``, ``stress.md`` and (``pictures``) the three figures into ``folder``."""
+                pictures: bool = True, suffix: str = "") -> dict[str, Path]:
+    """``stress.csv``, ``stress.md`` and (``pictures``) the three figures into ``folder``, each name with
+    ``suffix`` before its extension (``.local`` beside committed files)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     results = results or load_results(runs)
     meta = meta or next(iter(results.values()))
     rows = csv_rows(results)
-    with (folder / "stress.csv").open("w", newline="") as f:
+    with (folder / f"stress{suffix}.csv").open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=CSV_COLUMNS)
         w.writeheader()
         w.writerows(rows)
-    (folder / "stress.md").write_text(markdown(results, meta))
-    made = {"csv": folder / "stress.csv", "md": folder / "stress.md"}
+    (folder / f"stress{suffix}.md").write_text(markdown(results, meta))
+    made = {"csv": folder / f"stress{suffix}.csv", "md": folder / f"stress{suffix}.md"}
     if pictures:
-        made["survival"] = _small_png(plot_survival(results, folder / "stress_survival.png"))
+        made["survival"] = _small_png(plot_survival(results, folder / f"stress_survival{suffix}.png"))
         if any("kick_by_direction" in r["margins"] for r in results.values()):
-            made["kick_polar"] = _small_png(plot_kick_polar(results, folder / "stress_kick_polar.png"))
-        fall = plot_fall(results, folder / "stress_fall.png")
+            made["kick_polar"] = _small_png(plot_kick_polar(results, folder / f"stress_kick_polar{suffix}.png"))
+        fall = plot_fall(results, folder / f"stress_fall{suffix}.png")
         if fall is not None:
             made["fall"] = fall
     return made
