@@ -293,3 +293,35 @@ def test_env_refuses_a_bad_population(kw, word):
 
     with pytest.raises(EnvConfigError, match=word):
         EnvConfig.from_preset("gait", **kw)
+
+
+def test_observing_through_the_subjects_model_changes_the_observation_not_the_physics(tmp_path):
+    from exocrutch.population import User
+    from exocrutch.study.evaluate import EvaluationError, make_eval_env
+    from exocrutch.study.gaitanalysis import GaitCriteria
+    from exocrutch.study.users import evaluate_user
+
+    class Still:
+        def act(self, obs, deterministic=True):
+            return np.zeros(10, np.float32)
+
+    (tmp_path / "config.yaml").write_text("env_id: ExoCrutch-v0\nenv_kwargs:\n  preset: tuned\n")
+    heavy = User("heavy", 1.80, 110.0, "m")
+    rows = [evaluate_user(Still(), tmp_path, heavy, [0], 20, GaitCriteria(), observed) for observed in ("user", "subject")]
+    assert rows[0]["crutch_load_user_bw"] == rows[1]["crutch_load_user_bw"] and rows[1]["observed"] == "subject"
+    env, subject = make_eval_env(tmp_path, 20, **heavy.env_kwargs()), make_eval_env(tmp_path, 20)
+    from exocrutch.envs.core import observation_layout
+
+    sim = env.unwrapped.sim
+    env.reset(seed=0)
+    before, qpos, qvel = sim.observation()[0], sim.qpos()[0].copy(), sim.qvel()[0].copy()
+    sim.set_copy_model(0, sim.model, observed=subject.unwrapped.sim.model)
+    sim.set_qpos_qvel(0, qpos, qvel)  # the same state, the derived quantities computed again
+    after = sim.observation()[0]
+    starts = np.cumsum([0] + [n for _, n, _ in observation_layout(sim.n_act, sim.has_clock, sim.joints)])
+    names = [name for name, _, _ in observation_layout(sim.n_act, sim.has_clock, sim.joints)]
+    for name, lo, hi in zip(names, starts[:-1], starts[1:]):
+        same = np.allclose(after[lo:hi], before[lo:hi])
+        assert same == (name not in ("com_inertia", "com_velocity")), name  # the masses seen are the subject's
+    with pytest.raises(EvaluationError, match="observed='x'"):
+        evaluate_user(Still(), tmp_path, heavy, [0], 20, GaitCriteria(), "x")

@@ -595,6 +595,8 @@ def users(
     episodes: int = typer.Option(5, help="evaluation episodes per user (reset seeds 10000, 10001, ...)"),
     steps: int = typer.Option(EPISODE_STEPS, help="steps per episode"),
     subject: bool = typer.Option(True, help="also evaluate each run on its own subject, for reference"),
+    observed: str = typer.Option("user", help="whose model the observation's CoM inertia and velocity use: user "
+                                              "(a controller configured for the user) or subject (the run's own)"),
     out: Optional[Path] = typer.Option(None, help="folder for users.csv, users.json, users.png (needed with runs)"),
 ):
     """A population of virtual users (docs/users.md); with runs, each run's policy on each user: the gait verdict,
@@ -620,11 +622,13 @@ def users(
     try:
         for r in runs:
             check_run(r)
-        rows = evaluate_users(runs, chosen, parts, episodes, steps, with_subject=subject)
+        if observed not in ("user", "subject"):
+            _fail(f"--observed {observed!r} is not one of user, subject")
+        rows = evaluate_users(runs, chosen, parts, episodes, steps, with_subject=subject, observed=observed)
     except _study_errors() as e:
         _fail(str(e))
     meta = {"population": population, "n": n, "seed": seed, "held_out": held_out, "split": split,
-            "episodes": episodes, "steps": steps, "runs": [str(r) for r in runs]}
+            "episodes": episodes, "steps": steps, "observed": observed, "runs": [str(r) for r in runs]}
     for path in write_users(rows, out, meta):
         typer.echo(f"wrote {path}")
     for r in rows:

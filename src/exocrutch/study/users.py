@@ -25,16 +25,29 @@ from .gaitanalysis import GaitCriteria, analyse
 
 GRAVITY = 9.81  # m/s², MuJoCo's default, the model's
 #: columns of users.csv, in order
-COLUMNS = ("run", "trained_w", "user", "split", "height", "mass", "sex", "bmi", "episodes", "crutch_gait",
+COLUMNS = ("run", "trained_w", "user", "split", "observed", "height", "mass", "sex", "bmi", "episodes", "crutch_gait",
            "crutch_gait_episodes", "falls", "seconds", "mean_velocity", "crutch_load_user_bw", "crutch_load_system_bw",
            "crutch_cost", "failed")
 
 
+#: ``observed``: whose model the observation's CoM inertia and velocity are computed with. "user": the user's
+#: (a controller configured for this body); "subject": the run's own subject's (a controller that was configured
+#: for the subject it was trained on, simulated on the user: ``Sim.set_copy_model(..., observed=)``)
+OBSERVED = ("user", "subject")
+
+
 def evaluate_user(policy, run_dir: Path, user: User | None, seeds: Sequence[int], max_steps: int,
-                  criteria: GaitCriteria) -> dict:
+                  criteria: GaitCriteria, observed: str = "user") -> dict:
     """One row: ``policy`` (of ``run_dir``) in the run's environment on ``user`` (None: the run's own subject)."""
+    if observed not in OBSERVED:
+        raise EvaluationError(f"observed={observed!r} is not one of {', '.join(OBSERVED)}")
     # one body: the user (or the run's subject), also for a run trained on a population (gait_population)
     env = make_eval_env(run_dir, max_steps, population=None, **({} if user is None else user.env_kwargs()))
+    if observed == "subject" and user is not None:
+        subject = make_eval_env(run_dir, max_steps, population=None)
+        sim = env.unwrapped.sim
+        sim.set_copy_model(0, sim.model, observed=subject.unwrapped.sim.model)
+        subject.close()
     try:
         episodes = []
         for s in seeds:
@@ -48,7 +61,7 @@ def evaluate_user(policy, run_dir: Path, user: User | None, seeds: Sequence[int]
         env.close()
     mean = lambda k: float(np.nanmean([e[k] for e in episodes]))  # noqa: E731
     failed = sorted({k for e in episodes for k in e["failed"]})
-    return {"trained_w": trained_w, "user": "subject" if user is None else user.name,
+    return {"trained_w": trained_w, "observed": observed, "user": "subject" if user is None else user.name,
             "height": None if user is None else user.height, "mass": human,
             "sex": None if user is None else user.sex, "bmi": None if user is None else round(user.bmi, 2),
             "episodes": len(episodes), "crutch_gait": all(e["crutch_gait"] for e in episodes),
@@ -69,7 +82,8 @@ def _subject_mass(env) -> float:
 
 
 def evaluate_users(runs: Sequence[Path], users: Sequence[User], split: dict[str, str], episodes: int = 5,
-                   max_steps: int = EPISODE_STEPS, with_subject: bool = True, progress: bool = True) -> list[dict]:
+                   max_steps: int = EPISODE_STEPS, with_subject: bool = True, progress: bool = True,
+                   observed: str = "user") -> list[dict]:
     """Rows of :func:`evaluate_user` for every run × (its subject, then ``users``); ``split`` names each user's
     part of the population."""
     from exocrutch.ppo import load_policy
@@ -87,7 +101,7 @@ def evaluate_users(runs: Sequence[Path], users: Sequence[User], split: dict[str,
                 policies[run] = load_policy(run / "policy.pt")
             except Exception as e:  # noqa: BLE001 - CheckpointError and friends: one line
                 raise EvaluationError(f"{run}: {e}") from None
-        row = evaluate_user(policies[run], run, user, seeds, max_steps, criteria)
+        row = evaluate_user(policies[run], run, user, seeds, max_steps, criteria, observed)
         rows.append({"run": run.name, "split": "subject" if user is None else split[user.name], **row})
     return rows
 
