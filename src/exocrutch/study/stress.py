@@ -605,8 +605,9 @@ def stress(target: str | Path, families: Sequence[str] | None = None, episodes: 
             "survived_share": SURVIVED, "wall_seconds": wall, "jobs": jobs, "policies": len(runs),
             "seconds": {c.family: seconds_of(c) for c in conds}}
     if families:  # some families again: each run keeps its other families' episodes of the same seeds
-        for r in runs:
-            records[str(r)], meta = kept_families(r, records[str(r)], meta)
+        merged = [kept_families(r, records[str(r)], meta) for r in runs]  # each against the same new meta
+        records = {str(r): recs for r, (recs, _) in zip(runs, merged)}
+        meta = merged[0][1]
     results = {str(r): write_run(r, records[str(r)], meta, local_suffix(r / "stress.json", overwrite)) for r in runs}
     if folder is not None:
         from .stress_report import write_sweep
