@@ -340,11 +340,14 @@ class Sim:
     def pd_targets(self, action: np.ndarray) -> np.ndarray:
         """Joint-angle targets of the PD motors: the standing pose, or the reference gait one control step
         ahead, plus ``pd_action_scale`` (legs: ``pd_leg_action_scale``) rad per unit of the (clipped) action."""
-        base = self._target0 if len(self._bodies) == 1 else np.stack([b[3] for b in self._bodies])[self.user_index]
         if self.commander is not None:
             base = self.commander.reference("joints_at", self.phase + self.commander.rate())[:, self._ref_cols]
         elif self.ref is not None:
             base = self._per_body(self.phase + self.dt / self.ref.period, "joints_at")[:, self._ref_cols]
+        elif len(self._bodies) == 1:
+            base = self._target0
+        else:  # each copy's own standing pose
+            base = np.stack([b[3] for b in self._bodies])[self.user_index]
         return base + self._action_scale * action
 
     def step(self, action: np.ndarray) -> np.ndarray:
