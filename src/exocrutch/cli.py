@@ -584,6 +584,37 @@ def stress(
 
 
 @app.command()
+def recovery(
+    targets: list[Path] = typer.Argument(..., help="run folders (config.yaml, policy.pt) or folders of runs "
+                                         "(runs/*/ or */); each one a set, one panel of the picture"),
+    speed: float = typer.Option(0.3, help="the kick's speed (m/s)"),
+    directions: str = typer.Option("left,right,forward,back", help="comma-separated kick directions (the stress "
+                                   "suite's: forward, forward-left, left, ... right, forward-right)"),
+    episodes: int = typer.Option(8, help="episodes per policy and direction (reset seeds SEED, SEED+1, ...)"),
+    at: float = typer.Option(3.0, help="the kick's time (s after the reset)"),
+    seed: int = typer.Option(30000, help="the first reset seed (the stress suite's)"),
+    jobs: int = typer.Option(2, help="processes (1: in this one)"),
+    out: Optional[Path] = typer.Option(None, help="folder for recovery.md and recovery.png (default: the one "
+                                       "target; needed with several)"),
+    overwrite: bool = typer.Option(False, "--overwrite", help="replace committed (git-tracked) recovery files "
+                                   "instead of writing recovery.local.* beside them"),
+):
+    """The crutch load while a policy recovers from a kick, beside the same episodes unkicked
+    (docs/robustness.md); writes RUN/recovery.json, recovery.md and recovery.png."""
+    from exocrutch.study.recovery import RecoveryError, Timing, recovery as run_recovery, summary_lines
+
+    _at_least(episodes=(episodes, 1), jobs=(jobs, 1))
+    try:
+        dirs = [d.strip() for d in directions.split(",") if d.strip()]
+        res = run_recovery(targets, speed, dirs, episodes, Timing(at=at), seed, jobs, out, overwrite)
+    except (RecoveryError, *_study_errors()) as e:
+        _fail(str(e))
+    for line in summary_lines(res["sets"], Timing(at=at)):
+        typer.echo(line)
+    typer.echo(f"wall time {res['wall_seconds']:.0f} s; wrote " + ", ".join(str(f) for f in res["files"]))
+
+
+@app.command()
 def users(
     runs: Optional[list[Path]] = typer.Argument(None, help="run folder(s) whose policy to evaluate on the users "
                                                           "(none: list the population)"),
