@@ -125,3 +125,42 @@ def test_a_lighter_person_is_simulated_light_but_observed_through_the_nominal_mo
     masses = sim.observation()[:, start:start + 10 * len(OBSERVED_BODIES)].reshape(2, -1, 10)[:, :, 9]
     np.testing.assert_array_equal(masses[0], masses[1])
     np.testing.assert_allclose(masses[0], sim.model.body_mass[sim._observed_ids])
+
+
+def test_a_curriculum_scale_shrinks_every_range_towards_the_nominal_world():
+    cfg = EnvConfig.from_preset("tuned", **WORLD)
+    assert draw(cfg, np.random.default_rng(0), 2000, 0.01, scale=0.0) == draw.__globals__["Perturbation"](
+        person_mass=1.0, friction=1.0, slope_deg=0.0, motor_strength=1.0, latency_steps=0, noise_level=0.0,
+        kicks=draw(cfg, np.random.default_rng(0), 2000, 0.01, scale=0.0).kicks)
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        p = draw(cfg, rng, episode_steps=2000, dt=0.01, scale=0.5)
+        assert 0.9 <= p.person_mass <= 1.1 and 0.75 <= p.friction <= 1.0 and -2 <= p.slope_deg <= 2
+        assert 0.95 <= p.motor_strength <= 1.05 and p.latency_steps in (0, 1) and 0 <= p.noise_level <= 0.5
+        assert all(np.hypot(k.vx, k.vy) <= 0.15 + 1e-12 for k in p.kicks)
+    full, same = draw(cfg, np.random.default_rng(2), 2000, 0.01), draw(cfg, np.random.default_rng(2), 2000, 0.01, 1.0)
+    assert full == same
+
+
+def test_the_trainer_ramps_the_world_and_resumes_on_the_same_worlds(tmp_path):
+    """randomisation_ramp: the world scale logged per iteration rises linearly; a run resumed from a checkpoint
+    ends bit-identical to the one trained straight through (the worlds follow the iteration)."""
+    import csv
+
+    from exocrutch.ppo import PPOConfig, load_policy, preset_path, train
+    from exocrutch.ppo.trainer import world_scale
+
+    small = dict(num_envs=2, num_steps=32, minibatch_size=64, update_epochs=1, checkpoint_every=2, keep_checkpoints=5,
+                 tensorboard=False, progress_bar=False, randomisation_ramp=4,
+                 env_kwargs={"preset": "tuned", "num_threads": 1, **{k: list(v) if isinstance(v, tuple) else v
+                                                                      for k, v in WORLD.items()}})
+    cfg = PPOConfig.from_yaml(preset_path("tuned"), total_iterations=4, **small)
+    assert [world_scale(cfg, i) for i in (0, 1, 2, 4, 9)] == [0.0, 0.25, 0.5, 1.0, 1.0]
+    straight = train(cfg, tmp_path / "a")
+    rows = list(csv.DictReader(open(tmp_path / "a" / "progress.csv")))
+    assert [float(r["world_scale"]) for r in rows] == [0.25, 0.5, 0.75, 1.0]
+    train(PPOConfig.from_yaml(preset_path("tuned"), total_iterations=2, **small), tmp_path / "b")
+    from exocrutch.ppo.cli import train_command
+
+    resumed = train_command("tuned", None, 0, None, tmp_path / "b", ["total_iterations=4"], False)
+    np.testing.assert_array_equal(load_policy(straight).params.numpy(), load_policy(resumed).params.numpy())

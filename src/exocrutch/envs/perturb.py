@@ -307,30 +307,36 @@ class Perturber:
 # =============================================================================================
 # training randomisation (issue 30): one Perturbation drawn per episode from EnvConfig's ranges
 # =============================================================================================
-def draw(cfg, rng: np.random.Generator, episode_steps: int, dt: float) -> Perturbation:
+#: the value each randomised quantity takes in the nominal world, from which a curriculum widens its range
+NOMINAL_VALUES = {"person_mass": 1.0, "friction": 1.0, "slope_deg": 0.0, "motor_strength": 1.0}
+
+
+def draw(cfg, rng: np.random.Generator, episode_steps: int, dt: float, scale: float = 1.0) -> Perturbation:
     """The world of one training episode: each of ``cfg``'s ``rand_*`` ranges drawn uniformly, and kicks of up to
     ``kick_speed`` m/s in uniformly random horizontal directions, ``kick_interval`` s apart, over the episode's
     ``episode_steps`` control steps of ``dt`` s. Ranges that are off are not drawn, so they take nothing from
-    ``rng``."""
+    ``rng``. ``scale`` in [0, 1] (a curriculum, ``PPOConfig.randomisation_ramp``) shrinks every range towards its
+    nominal value (:data:`NOMINAL_VALUES`; latency, noise and kick speed towards 0); 1: the ranges as set."""
     values = {}
     for name, field_name in (("person_mass", "rand_person_mass"), ("friction", "rand_friction"),
                              ("slope_deg", "rand_slope_deg"), ("motor_strength", "rand_motor_strength")):
         r = getattr(cfg, field_name)
         if r is not None:
-            values[name] = float(rng.uniform(*r))
+            nominal = NOMINAL_VALUES[name]
+            values[name] = float(rng.uniform(*(nominal + scale * (x - nominal) for x in r)))
     if cfg.rand_latency_steps > 0:
-        values["latency_steps"] = int(rng.integers(0, cfg.rand_latency_steps + 1))
+        values["latency_steps"] = int(rng.integers(0, int(round(scale * cfg.rand_latency_steps)) + 1))
     if cfg.rand_noise_level > 0:
-        values["noise_level"] = float(rng.uniform(0.0, cfg.rand_noise_level))
+        values["noise_level"] = float(rng.uniform(0.0, scale * cfg.rand_noise_level))
     if cfg.kick_speed > 0:
-        values["kicks"] = _random_kicks(cfg, rng, episode_steps, dt)
+        values["kicks"] = _random_kicks(cfg, rng, episode_steps, dt, scale * cfg.kick_speed)
     return Perturbation(**values)
 
 
-def _random_kicks(cfg, rng: np.random.Generator, episode_steps: int, dt: float) -> tuple[Kick, ...]:
+def _random_kicks(cfg, rng: np.random.Generator, episode_steps: int, dt: float, top_speed: float) -> tuple[Kick, ...]:
     kicks, t = [], float(rng.uniform(*cfg.kick_interval))
     while t < episode_steps * dt:
-        speed, angle = rng.uniform(0.0, cfg.kick_speed), rng.uniform(0.0, 2 * np.pi)
+        speed, angle = rng.uniform(0.0, top_speed), rng.uniform(0.0, 2 * np.pi)
         kicks.append(Kick(int(round(t / dt)), float(speed * np.cos(angle)), float(speed * np.sin(angle))))
         t += float(rng.uniform(*cfg.kick_interval))
     return tuple(kicks)
@@ -343,11 +349,12 @@ class Randomiser:
     def __init__(self, sim: Sim, episode_steps: int):
         self.perturber = Perturber(sim)
         self.episode_steps = int(episode_steps)
+        self.scale = 1.0  # a curriculum's share of the ranges (:func:`draw`); the trainer sets it per iteration
 
     def reset(self, i: int, rng: np.random.Generator) -> None:
         """Copy ``i`` was just reset with ``rng``: draw its world from the same generator."""
         sim = self.perturber.sim
-        self.perturber.reset(i, draw(sim.cfg, rng, self.episode_steps, sim.dt), rng)
+        self.perturber.reset(i, draw(sim.cfg, rng, self.episode_steps, sim.dt, self.scale), rng)
 
     def step(self, action: np.ndarray) -> np.ndarray:
         """``sim.step`` with the motors receiving the (late) actions; returns its unstable flags."""

@@ -57,6 +57,14 @@ class ExoCrutchVectorEnv(VectorEnv):
         self._elapsed = np.zeros(num_envs, dtype=np.int64)
         self._needs_reset = np.zeros(num_envs, dtype=bool)
 
+    def set_world_scale(self, scale: float) -> None:
+        """A curriculum's share of the randomisation ranges for the worlds drawn at the next resets (0: nominal,
+        1: the ranges as set; ``perturb.draw``). The trainer calls it per iteration (``randomisation_ramp``)."""
+        if not 0.0 <= scale <= 1.0:
+            raise ValueError(f"world scale {scale!r} must be in [0, 1]")
+        if self.randomiser is not None:
+            self.randomiser.scale = float(scale)
+
     def _reset_envs(self, which):
         for i in which:
             self.sim.reset_state(int(i), self._rngs[int(i)])

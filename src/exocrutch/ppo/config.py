@@ -109,6 +109,9 @@ class PPOConfig:
     #: a policy.pt (or run folder) whose weights and observation normalisation start the run instead of a fresh
     #: network: a curriculum (``gait_robust`` starts from the nominal ``gait_frontal`` policy); None: fresh
     init_policy: str | None = None
+    #: a curriculum of the training randomisation (``gait_robust``): its ranges widen linearly from the nominal
+    #: world at iteration 0 to the full ranges at this iteration (``trainer.world_scale``); 0: full from the start
+    randomisation_ramp: int = 0
     tensorboard: bool = True
     progress_bar: bool = True
     #: per-step ``info`` keys logged as per-episode means in progress.csv (when the env provides them), beside
@@ -126,6 +129,13 @@ class PPOConfig:
     @property
     def batch_size(self) -> int:
         return self.num_envs * self.num_steps
+
+    def _check_start(self, fail) -> None:
+        """How the run starts: from a saved policy or not, and its world's curriculum."""
+        if self.init_policy is not None and not (isinstance(self.init_policy, str) and self.init_policy):
+            fail("init_policy", "must be null or the path of a policy.pt or run folder")
+        if self.randomisation_ramp < 0:
+            fail("randomisation_ramp", "must be >= 0 iterations (0: no curriculum)")
 
     def validate(self) -> None:
         def fail(name: str, msg: str) -> None:
@@ -153,8 +163,7 @@ class PPOConfig:
                 fail(f.name, "must be a string")
         if not self.env_id:
             fail("env_id", "must be a non-empty gymnasium id")
-        if self.init_policy is not None and not (isinstance(self.init_policy, str) and self.init_policy):
-            fail("init_policy", "must be null or the path of a policy.pt or run folder")
+        self._check_start(fail)
         if not isinstance(self.log_episode_means, list) or not all(isinstance(k, str) for k in self.log_episode_means):
             fail("log_episode_means", "must be a list of info key names")
         if not isinstance(self.env_kwargs, dict) or not all(isinstance(k, str) for k in self.env_kwargs):

@@ -371,6 +371,46 @@ def _start_from_policy(learner: Learner, spec, path: str) -> None:
     learner.obs_norm.load_state_dict(policy.normalizer.state_dict())
 
 
+def world_scale(cfg: PPOConfig, iteration: int) -> float:
+    """The share of the randomisation ranges for the worlds drawn in ``iteration`` (``randomisation_ramp``): the
+    curriculum widens them linearly from the nominal world; a function of the iteration alone, so a resumed run
+    draws the same worlds."""
+    return 1.0 if cfg.randomisation_ramp == 0 else min(1.0, iteration / cfg.randomisation_ramp)
+
+
+def _world_scaler(cfg: PPOConfig, envs) -> Callable[[int], None]:
+    """``set(iteration)``: the envs' world scale for that iteration; a one-line error for a curriculum on envs
+    that cannot take one."""
+    target = getattr(envs, "unwrapped", envs)
+    if cfg.randomisation_ramp == 0:
+        return lambda iteration: None
+    if not hasattr(target, "set_world_scale"):
+        raise ConfigError(f"randomisation_ramp={cfg.randomisation_ramp} needs the ExoCrutch vector env "
+                          f"(vec_env_fn exocrutch.envs.vector:from_ppo_config); {type(target).__name__} has no world scale")
+    return lambda iteration: target.set_world_scale(world_scale(cfg, iteration))
+
+
+def _curriculum_columns(cfg: PPOConfig, iteration: int) -> dict[str, float]:
+    """progress.csv's ``world_scale`` column, in runs with a curriculum."""
+    return {"world_scale": world_scale(cfg, iteration)} if cfg.randomisation_ramp else {}
+
+
+def _restart(reset_envs: Callable[[int], None], collector, since_reset: list, reset_at: int,
+             set_world: Callable[[int], None]) -> None:
+    """The envs' deterministic reset at iteration ``reset_at``, then the rollouts since it (a Ctrl-C resume
+    point), each in its own iteration's worlds."""
+    reset_envs(reset_at)
+    for k, actions in enumerate(since_reset):
+        set_world(reset_at + k + 1)
+        collector.replay(actions)
+
+
+def _collect(collector, learner, cfg: PPOConfig, set_world: Callable[[int], None], iteration: int):
+    """Iteration ``iteration``'s rollout, episodes that start in it drawn in its curriculum's worlds."""
+    set_world(iteration)
+    return collector.collect(learner, cfg.gamma, cfg.gae_lambda)
+
+
 def timed(job: Callable[[], dict]) -> Callable[[], tuple[dict, float]]:
     """``job`` that also returns its own run time in seconds."""
     def run() -> tuple[dict, float]:
@@ -422,9 +462,11 @@ def _train(cfg: PPOConfig, run_dir: Path, envs: gym.vector.VectorEnv, ckpt: dict
     autoreset, spec = _check_spaces(envs, cfg)
     learner, (start, env_steps, episode_keys) = _make_learner(cfg, spec, envs.num_envs, ckpt)
     collector = RolloutCollector(envs, autoreset, cfg.num_steps, cfg.log_episode_means, episode_keys)
+    set_world = _world_scaler(cfg, envs)
     log = RunLog(run_dir, cfg, autoreset, start, resumed=ckpt is not None)  # run_dir is written from here on
 
     def reset_envs(iteration: int) -> None:
+        set_world(iteration)
         collector.reset(env_reset_seed(cfg.seed, iteration))
         learner.reward_scaler.reset()
 
@@ -436,9 +478,7 @@ def _train(cfg: PPOConfig, run_dir: Path, envs: gym.vector.VectorEnv, ckpt: dict
 
     # the Ctrl-C resume point (module docstring): the envs' last reset, the actions since, the learner after them
     (reset_at, since_reset), stop = _resume_point(ckpt, start), None
-    reset_envs(reset_at)
-    for actions in since_reset:  # resuming from a Ctrl-C: the envs as they were, then the learner
-        collector.replay(actions)
+    _restart(reset_envs, collector, since_reset, reset_at, set_world)  # a Ctrl-C's: the envs as they were, then the learner
     if since_reset:
         _restore(ckpt, spec, learner)  # after the replay: the global RNGs an env may draw from, too
     t_start = time.perf_counter()
@@ -449,7 +489,7 @@ def _train(cfg: PPOConfig, run_dir: Path, envs: gym.vector.VectorEnv, ckpt: dict
     def finish(it: int, rollout, update: tuple[dict, float], t_iteration: float, steps: int) -> bool:
         """Iteration ``it``'s log row, checkpoint and callback; False: stop."""
         nonlocal saved, stop
-        row = _iteration_row(it, steps, rollout, *update, t_start, t_iteration)
+        row = {**_iteration_row(it, steps, rollout, *update, t_start, t_iteration), **_curriculum_columns(cfg, it)}
         log.write(row)
         if cfg.checkpoint_every and it % cfg.checkpoint_every == 0:
             checkpoint(it)
@@ -462,7 +502,7 @@ def _train(cfg: PPOConfig, run_dir: Path, envs: gym.vector.VectorEnv, ckpt: dict
     try:
         for iteration in range(start + 1, cfg.total_iterations + 1):
             t_iteration = time.perf_counter()
-            rollout = collector.collect(learner, cfg.gamma, cfg.gae_lambda)  # overlaps the pending update
+            rollout = _collect(collector, learner, cfg, set_world, iteration)  # overlaps the pending update
             if pending is not None:  # the previous iteration ends when its update does
                 future, prev, prev_rollout, t_prev, prev_steps = pending
                 pending = None
