@@ -146,6 +146,26 @@ def test_latency_of_k_steps_delays_the_applied_action_by_exactly_k_steps(k):
         assert np.array_equal(applied[t], want), t
 
 
+@pytest.mark.parametrize("slope", [4.0, -3.0])
+def test_on_a_slope_the_imu_reports_the_trunk_pitch_relative_to_gravity(slope):
+    """Slope is tilted gravity, so the simulator's world is the floor's frame; the observed orientation is the
+    gravity-aligned one a trunk IMU measures: a body upright on an uphill floor reads as leaning back by the slope."""
+    cfg = EnvConfig.from_preset("tuned")
+    sim = Sim(cfg)
+    perturber = Perturber(sim)
+    sim.reset_state(0, np.random.default_rng(0))
+    floor = sim.observation()
+    perturber.reset(0, Perturbation(slope_deg=slope))
+    seen = perturber.observe(sim.observation())
+    sl = perturber._slices["root_quaternion"]
+    pitch = lambda q: np.degrees(np.arctan2(2 * (q[1] * q[3] + q[0] * q[2]), 1 - 2 * (q[1] ** 2 + q[2] ** 2)))
+    assert pitch(seen[0, sl]) == pytest.approx(pitch(floor[0, sl]) - slope, abs=1e-9)
+    rest = np.ones(floor.shape[1], bool)
+    rest[sl] = False
+    np.testing.assert_array_equal(seen[0, rest], floor[0, rest])
+    assert np.array_equal(Perturber(sim, level_imu=False).observe(floor), floor)
+
+
 # --------------------------------------------------------------------------------------------- the suite
 def test_margins_are_the_largest_magnitude_survived_and_the_survived_range():
     from exocrutch.study.stress import FAMILIES, margin

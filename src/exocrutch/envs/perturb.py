@@ -219,8 +219,9 @@ class Perturber:
         sim.step(a); perturber.after_step()
     """
 
-    def __init__(self, sim: Sim):
+    def __init__(self, sim: Sim, level_imu: bool = True):
         self.sim = sim
+        self.level_imu = level_imu  # the IMU reports orientation relative to gravity (:meth:`_level`)
         n = sim.n
         self.perturbations = [Perturbation()] * n
         self.t = np.zeros(n, dtype=np.int64)  # control steps since the copy's reset
@@ -257,9 +258,11 @@ class Perturber:
         sim.set_qpos_qvel(i, sim.qpos()[i].copy(), sim.qvel()[i].copy())
 
     def observe(self, obs: np.ndarray) -> np.ndarray:
-        """The observation as the sensors report it: uniform noise of ``noise_level × NOISE_SCALES`` on the joint
-        angles and velocities and the root's velocities, and the measured orientation turned by a rotation vector
-        of uniform components (half-width ``noise_level × NOISE_SCALES["root_quaternion"]`` rad)."""
+        """The observation as the sensors report it: on a slope the trunk IMU's orientation relative to gravity
+        (:meth:`_level`); uniform noise of ``noise_level × NOISE_SCALES`` on the joint angles and velocities and
+        the root's velocities, and the measured orientation turned by a rotation vector of uniform components
+        (half-width ``noise_level × NOISE_SCALES["root_quaternion"]`` rad)."""
+        obs = self._level(obs)
         noisy = [i for i, p in enumerate(self.perturbations) if p.noise_level > 0]
         if not noisy:
             return obs
@@ -272,6 +275,21 @@ class Perturber:
         for row, i in enumerate(noisy):  # a small rotation of the measured orientation
             q = obs[i, sl].copy()
             mujoco.mju_quatIntegrate(q, turn[row], 1.0)
+            obs[i, sl] = q
+        return obs
+
+    def _level(self, obs: np.ndarray) -> np.ndarray:
+        """The measured orientation of copies on a slope turned from the floor's frame (the simulator's world:
+        the slope is tilted gravity) into the gravity-aligned frame an IMU measures: uphill θ leans a body that
+        is upright on the floor back by θ. ``level_imu`` False: the floor's frame (the first pass)."""
+        sloped = [i for i, p in enumerate(self.perturbations) if p.slope_deg != 0.0 and self.level_imu]
+        if not sloped:
+            return obs
+        obs, sl = obs.copy(), self._slices["root_quaternion"]
+        for i in sloped:
+            half = -0.5 * np.radians(self.perturbations[i].slope_deg)  # the floor pitched nose-up about y
+            q = np.empty(4)
+            mujoco.mju_mulQuat(q, np.array([np.cos(half), 0.0, np.sin(half), 0.0]), obs[i, sl])
             obs[i, sl] = q
         return obs
 
