@@ -246,3 +246,15 @@ def test_viewer_keys_change_the_command(sim):
     for _ in range(200):
         sim.step(np.zeros((1, sim.n_act)))
     assert sim.observation()[0, -2] == pytest.approx(0.35)
+
+
+def test_velocity_error_of_a_start_walk_stop_counts_only_the_steady_walking():
+    """The asked speed passes through 0 in a start and a stop: a 1e-9 m/s target must not weigh in the MAPE."""
+    from exocrutch.envs.command import START, STAND, STOP, WALK
+    from exocrutch.study.evaluate import velocity_mape
+
+    target = np.array([0.0, 1e-9, 0.1, 0.25, 0.25, 0.25, 0.1, 0.0])
+    mode = np.array([STAND, START, START, WALK, WALK, WALK, STOP, STAND])
+    v = np.array([0.0, 0.05, 0.2, 0.25, 0.30, 0.20, 0.05, 0.0])
+    assert velocity_mape(v, target, mode) == pytest.approx(100 * (0 + 0.05 + 0.05) / 0.25 / 3)
+    assert velocity_mape(v, target) > 1e6  # every positive target counted: the start's 1e-9 m/s dominates

@@ -146,13 +146,17 @@ def mape(values, target: float) -> float:
     return mean_or_nan(np.abs(np.asarray(values, np.float64) - target)) * 100.0 / abs(target)
 
 
-def velocity_mape(x_velocity, target) -> float:
+def velocity_mape(x_velocity, target, mode=None) -> float:
     """Table V's velocity error against the run's ``desired_velocity`` (eq. 6); with a commanded speed
-    (docs/command.md) ``target`` is the speed asked at each step, and the steps asking 0 (standing) are left out."""
+    (docs/command.md) ``target`` is the speed asked at each step and ``mode`` the reference's mode per step: only
+    the steps of steady walking count (``WALK``; standing, and the start and stop, whose asked speed passes
+    through 0, are the gait analysis' initiation and termination)."""
     if np.ndim(target) == 0:
         return mape(x_velocity, target)
+    from exocrutch.envs.command import WALK
+
     t, v = np.asarray(target, np.float64), np.asarray(x_velocity, np.float64)
-    asked = t > 0
+    asked = (t > 0) if mode is None else (t > 0) & (np.asarray(mode) == WALK)
     return mean_or_nan(np.abs(v[asked] - t[asked]) / t[asked]) * 100.0
 
 
@@ -192,7 +196,8 @@ def episode_metrics(tr: Trajectory, weight: float = EVALUATION_CRUTCH_WEIGHT) ->
     m = {
         # Table V
         "crutch_cost": crutch_cost(tr.crutch_displacement_r, tr.crutch_displacement_l, weight),
-        "velocity_mape": velocity_mape(tr.x_velocity, tr.extra.get("desired_velocity", tr.desired_velocity)),
+        "velocity_mape": velocity_mape(tr.x_velocity, tr.extra.get("desired_velocity", tr.desired_velocity),
+                                       tr.extra.get("command_mode")),
         "orientation_mape": orientation_mape(tr.trunk_pitch, tr.orientation_target),
         "lateral_displacement": lateral_displacement(tr.y_position),
         # loads
