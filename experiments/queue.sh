@@ -20,6 +20,10 @@
 #        committed one, results/gait/ablation, ran on v7)
 #   gait_frontal: the main preset, baseline and w = 4e4, each policy chosen on 10 validation episodes, ties broken
 #        by the neighbouring checkpoints (results/gait_frontal; docs/gait_analysis.md, "Choosing the policy")
+#   gait_robust: a robust controller's first recipe (issue 30; pilot A of docs/robustness.md, "Training a robust
+#        controller: the pilots", which found it buys no survival): each gait_frontal policy of
+#        results/gait_frontal/runs (same weight and seed) trained on 200 iterations more in the gait_robust world
+#        (init_policy; learning rate 1e-4), a checkpoint every 20 iterations, chosen as gait_frontal
 #   gait_command: walking as a user walks (issue 31, docs/command.md): gait_frontal with a commanded speed,
 #        starts from standing and stops; baseline and w = 4e4, seeds 0-2, chosen as gait_frontal
 #   gf-sagittal, gf-no-sway, gf-no-foot-support, gf-threshold-3mm: the ablation of gait_frontal
@@ -154,6 +158,8 @@ case "${1:-}" in
   gf-no-sway) SET=(--set env_kwargs.lateral_sway=0); PRESET=gait_frontal; WEIGHTS=40000 ;;
   gf-no-foot-support) SET=(--set env_kwargs.w_foot_support=0); PRESET=gait_frontal; WEIGHTS=40000 ;;
   gf-threshold-3mm) SET=(--set env_kwargs.crutch_contact_threshold=0.003); PRESET=gait_frontal; WEIGHTS=40000 ;;
+  gait_robust) SET=(--set learning_rate=0.0001 --set total_iterations=200 --set checkpoint_every=20)
+       PRESET=gait_robust; SELECT=(--episodes 10 --rule steadiest); INIT=results/gait_frontal/runs ;;
   gait_command) SET=(); PRESET=gait_command; SELECT=(--episodes 10 --rule steadiest); SEEDS=${2:-0 1 2} ;;
   *) echo "error: unknown NAME '${1:-}'; one of: $(sed -n 's/^  \([a-z][a-z0-9_.-]*\)) .*/\1/p' "$0" | tr '\n' ' ')(experiments/queue.sh --help)" >&2
      exit 2 ;;
@@ -165,7 +171,7 @@ job() { w=$1; s=$2; d=runs/$V/w$w-s$s
   if [ ! -f $d/policy.pt ]; then
     if ls $d/checkpoints/ckpt_*.pt > /dev/null 2>&1; then $X train --resume $d >> $d.log 2>&1
     else rm -rf $d; $X train --preset ${PRESET:-gait} --w-crutch $w --seed $s --run-dir $d --set progress_bar=false \
-           ${SET[@]+"${SET[@]}"} > $d.log 2>&1; fi
+           ${SET[@]+"${SET[@]}"} ${INIT:+--set init_policy=$INIT/w$w-s$s/policy.pt} > $d.log 2>&1; fi
   fi
   if [ "${SELECT[*]-}" = --skip ]; then $X evaluate $d > runs/$V/eval-w$w-s$s.log 2>&1
   else $X select $d ${SELECT[@]+"${SELECT[@]}"} > runs/$V/sel-w$w-s$s.log 2>&1 && $X evaluate $d > runs/$V/eval-w$w-s$s.log 2>&1; fi
