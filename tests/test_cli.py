@@ -174,6 +174,8 @@ def test_every_command_refuses_bad_input_in_one_line(sweep, tmp_path, capsys, mo
         # stress and users (their own tests: test_stress.py, test_users.py)
         (["stress", nope], "sweep folder not found"),
         (["stress", root, "--episodes", "0"], "--episodes 0 must be >= 1"),
+        (["recovery", nope], "folder not found"),  # its own tests: test_recovery.py
+        (["recovery", run, "--speed", "-1"], "--speed -1.0 is not allowed"),
         (["users", nope], "--out is needed with runs"),
         (["users", "--n", "0"], "n=0 is not allowed"),
     ]
