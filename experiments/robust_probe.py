@@ -26,7 +26,8 @@ MAGNITUDES = "slope=-4,-2,2,4;kick=0.3;person_mass=0.8,1.2;friction=0.5"
 
 def write_policy(run: Path, iteration: int, out: Path) -> None:
     """OUT/config.yaml and OUT/policy.pt: the run's, or its checkpoint's policy at ``iteration``."""
-    from exocrutch.ppo import checkpoint_policy, load_policy
+    from exocrutch.ppo import checkpoint_policy
+    from exocrutch.study.evaluate import make_eval_env
 
     out.mkdir(parents=True, exist_ok=True)
     shutil.copy(run / "config.yaml", out / "config.yaml")
@@ -36,8 +37,8 @@ def write_policy(run: Path, iteration: int, out: Path) -> None:
     ckpt = run / "checkpoints" / f"ckpt_{iteration:08d}.pt"
     if not ckpt.is_file():
         sys.exit(f"error: {ckpt}: no such checkpoint")
-    bounds = load_policy(Path(__file__).parents[1] / "results/gait_frontal/runs/w0-s0")  # the same action space
-    checkpoint_policy(ckpt, bounds.action_low, bounds.action_high).save(out / "policy.pt")
+    space = make_eval_env(run).action_space  # the checkpoint does not store the action bounds
+    checkpoint_policy(ckpt, space.low, space.high).save(out / "policy.pt")
 
 
 def main() -> None:

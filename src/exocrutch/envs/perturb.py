@@ -226,6 +226,7 @@ class Perturber:
         self.perturbations = [Perturbation()] * n
         self.t = np.zeros(n, dtype=np.int64)  # control steps since the copy's reset
         self._rngs: list[np.random.Generator | None] = [None] * n
+        self._tilt = np.tile([1.0, 0.0], (n, 1))  # per copy (cos, sin) of half its slope, for the IMU
         self._history = np.zeros((n, 1, sim.n_act))  # the last actions, newest first (latency)
         self._pelvis = sim.model.body(PUSH_BODY).id
         starts = np.cumsum([0] + [size for _, size, _ in observation_layout(sim.n_act, sim.has_clock, sim.joints)])
@@ -245,6 +246,8 @@ class Perturber:
         self.perturbations[i] = p
         self.t[i] = 0
         self._rngs[i] = rng
+        half = -0.5 * np.radians(p.slope_deg)
+        self._tilt[i] = np.cos(half), np.sin(half)  # the IMU's turn on a slope (:meth:`_level`)
         # the controller observes through the nominal model: it is not told the person's mass, the floor or the
         # motors (only the CoM inertia and velocity depend on the model, and of the edits only the masses change it)
         self.sim.set_copy_model(i, perturbed_model(self.sim, p) if p.edits_model else self.sim.model,
@@ -282,15 +285,13 @@ class Perturber:
         """The measured orientation of copies on a slope turned from the floor's frame (the simulator's world:
         the slope is tilted gravity) into the gravity-aligned frame an IMU measures: uphill θ leans a body that
         is upright on the floor back by θ. ``level_imu`` False: the floor's frame (the first pass)."""
-        sloped = [i for i, p in enumerate(self.perturbations) if p.slope_deg != 0.0 and self.level_imu]
-        if not sloped:
+        sloped = np.flatnonzero(self._tilt[:, 1])
+        if not self.level_imu or sloped.size == 0:
             return obs
         obs, sl = obs.copy(), self._slices["root_quaternion"]
-        for i in sloped:
-            half = -0.5 * np.radians(self.perturbations[i].slope_deg)  # the floor pitched nose-up about y
-            q = np.empty(4)
-            mujoco.mju_mulQuat(q, np.array([np.cos(half), 0.0, np.sin(half), 0.0]), obs[i, sl])
-            obs[i, sl] = q
+        (c, s), (w, x, y, z) = self._tilt[sloped].T, obs[sloped, sl].T
+        # (c, 0, s, 0) ⊗ (w, x, y, z): the floor pitched nose-up about y by the slope
+        obs[sloped, sl] = np.stack([c * w - s * y, c * x + s * z, c * y + s * w, c * z - s * x], axis=1)
         return obs
 
     def action(self, action: np.ndarray) -> np.ndarray:
