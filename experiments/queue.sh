@@ -26,6 +26,10 @@
 #        (init_policy; learning rate 1e-4), a checkpoint every 20 iterations, chosen as gait_frontal
 #   gait_command: walking as a user walks (issue 31, docs/command.md): gait_frontal with a commanded speed,
 #        starts from standing and stops; baseline and w = 4e4, seeds 0-2, chosen as gait_frontal
+#   gait_population: one controller for many users (issue 29, docs/users.md): gait_frontal on a training user of
+#        the "clinic" population per episode, stature and mass observed; baseline and w = 4e4, seeds 0-2, chosen as
+#        gait_frontal but on 5 validation episodes (its validation and evaluation episodes are training users; the
+#        held-out users: exocrutch users)
 #   gf-sagittal, gf-no-sway, gf-no-foot-support, gf-threshold-3mm: the ablation of gait_frontal
 #        (w = 4e4; gf-sagittal also the baseline), one addition over gait left out each: the frontal-plane joints (and the
 #        sway), the 3 cm sway, the feet's support term
@@ -160,6 +164,7 @@ case "${1:-}" in
   gf-threshold-3mm) SET=(--set env_kwargs.crutch_contact_threshold=0.003); PRESET=gait_frontal; WEIGHTS=40000 ;;
   gait_robust) SET=(--set learning_rate=0.0001 --set total_iterations=200 --set checkpoint_every=20)
        PRESET=gait_robust; SELECT=(--episodes 10 --rule steadiest); INIT=results/gait_frontal/runs ;;
+  gait_population) SET=(); PRESET=gait_population; SELECT=(--episodes 5 --rule steadiest); SEEDS=${2:-0 1 2} ;;
   gait_command) SET=(); PRESET=gait_command; SELECT=(--episodes 10 --rule steadiest); SEEDS=${2:-0 1 2} ;;
   *) echo "error: unknown NAME '${1:-}'; one of: $(sed -n 's/^  \([a-z][a-z0-9_.-]*\)) .*/\1/p' "$0" | tr '\n' ' ')(experiments/queue.sh --help)" >&2
      exit 2 ;;

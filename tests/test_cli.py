@@ -178,6 +178,9 @@ def test_every_command_refuses_bad_input_in_one_line(sweep, tmp_path, capsys, mo
         (["recovery", run, "--speed", "-1"], "--speed -1.0 is not allowed"),
         (["users", nope], "--out is needed with runs"),
         (["users", "--n", "0"], "n=0 is not allowed"),
+        (["fit", nope, "--user", "clinic-02", "--out", out / "fit"], "run folder not found"),
+        (["fit", half, "--user", "clinic-02", "--out", out / "fit"], "no policy.pt"),
+        (["fit", run, "--out", out / "fit"], "give either --user NAME or --height and --mass"),
     ]
     before = snapshot(root, tmp_path)
     for args, words in cases:

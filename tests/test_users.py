@@ -325,3 +325,67 @@ def test_observing_through_the_subjects_model_changes_the_observation_not_the_ph
         assert same == (name not in ("com_inertia", "com_velocity")), name  # the masses seen are the subject's
     with pytest.raises(EvaluationError, match="observed='x'"):
         evaluate_user(Still(), tmp_path, heavy, [0], 20, GaitCriteria(), "x")
+
+
+# --------------------------------------------------------------------------------------------- fitting a user
+def test_the_fit_times_are_the_first_passing_check_and_the_first_near_the_best_later_cost():
+    from exocrutch.study.fit import first_passing, plateau
+
+    row = lambda it, passed, cost: {"iteration": it, "crutch_gait_episodes": passed, "episodes": 5,  # noqa: E731
+                                    "crutch_cost": cost}
+    rows = [row(0, 0, 1.0), row(5, 5, 30.0), row(10, 4, 5.0), row(15, 5, 20.0), row(20, 5, 19.5), row(25, 5, 20.2)]
+    assert first_passing(rows)["iteration"] == 5
+    assert plateau(rows)["iteration"] == 15  # 20.0 is within 5 % of the best later (19.5); 30 is not; 4/5 skipped
+    assert first_passing(rows[:1]) is None and plateau(rows[:1]) is None
+
+
+@pytest.fixture(scope="module")
+def tiny_frontal_run(tmp_path_factory):
+    """2 iterations of gait_frontal on the subject: a policy to fit."""
+    from exocrutch.ppo import PPOConfig, preset_path, train
+
+    cfg = PPOConfig.from_yaml(preset_path("gait_frontal"), total_iterations=2, num_envs=2, num_steps=64,
+                              minibatch_size=64, update_epochs=1, checkpoint_every=1, tensorboard=False,
+                              progress_bar=False, select_after_training=False)
+    run = tmp_path_factory.mktemp("frontal") / "run"
+    train(cfg, run)
+    return run
+
+
+def test_fit_fine_tunes_the_runs_policy_on_the_users_body_and_checks_it_each_time(tiny_frontal_run, tmp_path):
+    from exocrutch.ppo import load_policy
+    from exocrutch.population import User
+    from exocrutch.study.evaluate import load_run_config, make_eval_env
+    from exocrutch.study.fit import fit_user
+
+    out = tmp_path / "fit"
+    person = User("light", 1.55, 48.0, "f")
+    result = fit_user(tiny_frontal_run, person, out, iterations=2, check_every=1, episodes=1, progress=False)
+    assert [r["iteration"] for r in result["checks"]] == [0, 1, 2]
+    assert [r["env_steps"] for r in result["checks"]] == [0, 128, 256]
+    kw = load_run_config(out)["env_kwargs"]
+    assert (kw["user_height"], kw["user_mass"], kw["user_sex"], kw["population"]) == (1.55, 48.0, "f", None)
+    env = make_eval_env(out, 1)  # the fit's environment is the user's body
+    extra = M.ExoConfig().total_mass + 2 * M.CrutchConfig().mass + len(M.SPRINGS) * M.SpringConfig().sphere_mass
+    assert M.total_mass(env.unwrapped.sim.model) - extra == pytest.approx(48.0, rel=0.01)
+    env.close()
+    start, fitted = load_policy(tiny_frontal_run / "policy.pt"), load_policy(out / "policy.pt")
+    assert not np.allclose(start.params.numpy(), fitted.params.numpy())  # it trained ...
+    # ... from the run's observation statistics on: their count goes on from the run's, 256 steps further
+    assert fitted.normalizer.state_dict()["count"] == pytest.approx(start.normalizer.state_dict()["count"] + 256)
+    assert all((out / n).stat().st_size > 0 for n in ("fit.csv", "fit.json", "fit.png"))
+    assert result["first_verdict"] is None  # two tiny updates of a 2-iteration policy do not walk
+
+
+@pytest.mark.parametrize("args,word", [(["--height", "0.9", "--mass", "55"], "height=0.9"),
+                                       (["--height", "1.7"], "mass=None"),
+                                       (["--user", "clinic-99"], "clinic-99"),
+                                       ([], "--user NAME or --height"),
+                                       (["--user", "clinic-02", "--iterations", "0"], "--iterations 0")])
+def test_fit_refuses_a_bad_user_in_one_line_and_writes_nothing(args, word, capsys, tmp_path):
+    out = tmp_path / "fit"
+    with pytest.raises(SystemExit) as e:
+        main(["fit", str(tmp_path), *args, "--out", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert e.value.code == 2 and err.startswith("error:") and word in err and "\n" not in err
+    assert not out.exists()

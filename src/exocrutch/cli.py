@@ -668,6 +668,60 @@ def users(
                    f"the user's weight")
 
 
+@app.command()
+def fit(
+    run: Path = typer.Argument(..., help="run folder whose policy to fit (best a gait_population run)"),
+    user: Optional[str] = typer.Option(None, help="a user of the population by name (exocrutch users --split all)"),
+    height: Optional[float] = typer.Option(None, help="or the user's stature [m] (with --mass)"),
+    mass: Optional[float] = typer.Option(None, help="the user's body mass [kg]"),
+    sex: str = typer.Option("m", help="the user's sex: m or f"),
+    population: str = typer.Option("clinic", help="the named population --user is of"),
+    out: Path = typer.Option(..., help="the fit's run folder (new): the training's files, fit.csv/json/png"),
+    iterations: int = typer.Option(30, help="fine-tuning PPO iterations (2048 env steps each)"),
+    check_every: int = typer.Option(5, help="check the verdict and crutch cost every N iterations"),
+    episodes: int = typer.Option(5, help="evaluation episodes per check (reset seeds 10000, 10001, ...)"),
+    learning_rate: Optional[float] = typer.Option(None, help="the fine-tuning's learning rate, annealed to 0 "
+                                                  "(default: study.fit.FIT_LEARNING_RATE, 1e-4)"),
+):
+    """Fit a trained controller to one new user in minutes: fine-tune it on that user's model and report the env
+    steps and training time until the gait verdict holds and until the crutch cost stops improving."""
+    from exocrutch.anthropometry import UserError, check_user
+    from exocrutch.population import PopulationError, User, population as make_population
+
+    _at_least(iterations=(iterations, 1), check_every=(check_every, 1), episodes=(episodes, 1))
+    if learning_rate is not None:
+        _positive(learning_rate=learning_rate)
+    if (user is None) == (height is None and mass is None):
+        _fail("give either --user NAME or --height and --mass")
+    try:
+        if user is not None:
+            found = [u for u in make_population(population).users if u.name == user]
+            if not found:
+                _fail(f"--user {user!r} is not a user of the population {population!r} (exocrutch users --split all)")
+            person = found[0]
+        else:
+            check_user(height, mass, sex)
+            person = User(f"{height:.3f}m-{mass:.1f}kg-{sex}", float(height), float(mass), sex)
+    except (UserError, PopulationError) as e:
+        _fail(str(e))
+    from exocrutch.study.fit import fit_user
+
+    try:
+        result = fit_user(run, person, out, iterations, check_every, episodes, learning_rate)
+    except _study_errors() as e:
+        _fail(str(e))
+    for r in result["checks"]:
+        typer.echo(f"iteration {r['iteration']:4d} ({r['env_steps']} steps, {r['train_time_s']:.0f} s): crutch gait "
+                   f"{r['crutch_gait_episodes']}/{r['episodes']}, falls {r['falls']}, crutch cost "
+                   f"{r['crutch_cost']:.1f}, load {r['crutch_load_user_bw']:.1f} % of the user's weight")
+    for key, what in (("first_verdict", "the verdict holds on every episode"),
+                      ("cost_plateau", "the crutch cost stops improving")):
+        r = result[key]
+        typer.echo(f"{what}: " + ("not within these iterations" if r is None else
+                                  f"iteration {r['iteration']}, {r['env_steps']} env steps, {r['train_time_s']:.0f} s"))
+    typer.echo(f"wrote {out / 'fit.json'}, fit.csv, fit.png")
+
+
 def main(argv: Optional[list[str]] = None) -> None:
     """The console script: the typer app, with click's usage errors (unknown option, bad type, missing
     argument) as one line and exit 2 instead of a usage box."""
