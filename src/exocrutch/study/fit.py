@@ -30,7 +30,7 @@ from .gaitanalysis import GaitCriteria
 from .users import evaluate_user
 
 #: the crutch cost has stopped improving at the first verdict-passing check within this share of the best one
-#: of all later passing checks (the checks' own episode-to-episode spread is of this size)
+#: of all later passing checks (a choice: docs/paper.md)
 PLATEAU_TOLERANCE = 0.05
 #: the fine-tuning's learning rate unless one is given: a third of the presets' 3e-4, as the robustness pilots'
 #: fine-tunings (docs/robustness.md): 3e-4 moved a walking policy by a KL of 0.7 in its first update
