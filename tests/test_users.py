@@ -389,3 +389,30 @@ def test_fit_refuses_a_bad_user_in_one_line_and_writes_nothing(args, word, capsy
     err = capsys.readouterr().err.strip()
     assert e.value.code == 2 and err.startswith("error:") and word in err and "\n" not in err
     assert not out.exists()
+
+
+def test_the_users_summary_counts_the_verdicts_per_run_and_pairs_the_costs_by_user():
+    from exocrutch.study.users import summarise_users, summary_lines
+
+    def row(run, w, user, cost, gait, split="held_out"):
+        return {"run": run, "trained_w": w, "user": user, "split": split, "crutch_cost": cost, "crutch_gait": gait,
+                "falls": 0 if gait else 2, "episodes": 5}
+
+    costs = {"a": 2.0, "b": 4.0, "c": 6.0, "d": 8.0}
+    rows = [row("base", 0.0, "subject", 99.0, True, split="subject")]  # the subject counts for nothing
+    rows += [row("base", 0.0, u, c, u != "d") for u, c in costs.items()]
+    rows += [row("agent", 4e4, u, 0.6 * c, True) for u, c in costs.items()]  # 40 % below on every user
+    s = summarise_users(rows)
+    base, agent = s["runs"]
+    assert (base["verdict_users"], base["users"], base["meets_floor"], base["falls"]) == (3, 4, False, 2)
+    assert (agent["verdict_users"], agent["meets_floor"]) == (4, True)
+    (red,) = s["reductions"]
+    # every user 40 % below: every resample of the users is 40 % below, so the interval has no width
+    assert red["reduction_all"] == pytest.approx(40.0) and red["reduction_all_ci"] == pytest.approx([40.0, 40.0])
+    assert red["walking_users"] == 3 and red["reduction_walking"] == pytest.approx(40.0)
+    rows[-1]["crutch_cost"] = costs["d"]  # no reduction on d: the interval now spans users with and without one
+    red = summarise_users(rows)["reductions"][0]
+    assert red["reduction_all"] == pytest.approx(100 * (1 - (0.6 * 12 + 8) / 20))
+    lo, hi = red["reduction_all_ci"]
+    assert lo < red["reduction_all"] < hi <= 40.0 + 1e-9
+    assert any("3/4 users" in line and "not met" in line for line in summary_lines(s))

@@ -648,7 +648,7 @@ def users(
         return
     if out is None:
         _fail("--out is needed with runs: the folder for users.csv, users.json and users.png")
-    from exocrutch.study.users import evaluate_users, write_users
+    from exocrutch.study.users import evaluate_users, summarise_users, summary_lines, write_users
 
     try:
         for r in runs:
@@ -666,6 +666,8 @@ def users(
         typer.echo(f"{r['run']} {r['user']}: crutch gait {r['crutch_gait_episodes']}/{r['episodes']}, falls "
                    f"{r['falls']}, {r['mean_velocity']:.3f} m/s, crutch load {r['crutch_load_user_bw']:.1f} % of "
                    f"the user's weight")
+    for line in summary_lines(summarise_users(rows)):
+        typer.echo(line)
 
 
 @app.command()

@@ -97,6 +97,27 @@ def bootstrap_reduction(base: Sequence[float], treat: Sequence[float], n_boot: i
     return point, float(lo), float(hi)
 
 
+def paired_bootstrap_reduction(base: Sequence[float], treat: Sequence[float], n_boot: int = 10_000, seed: int = 0,
+                               level: float = 0.95) -> tuple[float, float, float]:
+    """(point estimate, lower, upper) of :func:`reduction` where ``base[i]`` and ``treat[i]`` belong together (one
+    user's crutch cost under the baseline and under the agent): the pairs are resampled with replacement, so the
+    interval spans the spread over users, not the spread between two independent groups. Pairs with a NaN are
+    dropped; fewer than two pairs: the interval is (NaN, NaN)."""
+    pairs = np.column_stack([np.asarray(base, np.float64), np.asarray(treat, np.float64)])
+    pairs = pairs[np.isfinite(pairs).all(1)]
+    if len(pairs) == 0:
+        return float("nan"), float("nan"), float("nan")
+    point = reduction(pairs[:, 0], pairs[:, 1])
+    if len(pairs) < 2:
+        return point, float("nan"), float("nan")
+    idx = np.random.default_rng(seed).integers(0, len(pairs), (n_boot, len(pairs)))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = 100.0 * (1.0 - pairs[idx, 1].mean(1) / pairs[idx, 0].mean(1))
+    a = (1.0 - level) / 2.0
+    lo, hi = np.quantile(r[np.isfinite(r)], [a, 1.0 - a])
+    return point, float(lo), float(hi)
+
+
 def collect(sweep_dir: str | Path, evaluate_missing: bool = True, episodes: int = 5, max_steps: int = EPISODE_STEPS,
             progress: bool = True, weights: list[float] | None = None) -> dict[float, list[dict[str, Any]]]:
     """weight -> list of {"seed", "metrics", "run", "gait"} of the finished runs (evaluating those without

@@ -34,6 +34,8 @@ COLUMNS = ("run", "trained_w", "user", "split", "observed", "height", "mass", "s
 #: (a controller configured for this body); "subject": the run's own subject's (a controller that was configured
 #: for the subject it was trained on, simulated on the user: ``Sim.set_copy_model(..., observed=)``)
 OBSERVED = ("user", "subject")
+#: issue 29's floor: the share of the held-out users on which a run's gait verdict holds in every episode
+VERDICT_SHARE_FLOOR = 0.95
 
 
 def evaluate_user(policy, run_dir: Path, user: User | None, seeds: Sequence[int], max_steps: int,
@@ -106,6 +108,59 @@ def evaluate_users(runs: Sequence[Path], users: Sequence[User], split: dict[str,
     return rows
 
 
+def summarise_users(rows: list[dict]) -> dict:
+    """Over the users (not the runs' own subjects): per run, the users on which the verdict holds in every episode
+    and whether that meets :data:`VERDICT_SHARE_FLOOR`; per trained weight beside the baseline's (w = 0), the
+    reduction of the crutch cost with a 95 % bootstrap interval over the users (each user's cost the mean over
+    the runs of that weight; ``table.paired_bootstrap_reduction``), over all users and over those on which every
+    run of both weights walks."""
+    from .table import paired_bootstrap_reduction
+
+    users = [r for r in rows if r["split"] != "subject"]
+    per_run = []
+    for run in dict.fromkeys(r["run"] for r in users):
+        mine = [r for r in users if r["run"] == run]
+        share = sum(bool(r["crutch_gait"]) for r in mine) / len(mine)
+        per_run.append({"run": run, "trained_w": mine[0]["trained_w"], "users": len(mine),
+                        "verdict_users": sum(bool(r["crutch_gait"]) for r in mine), "verdict_share": share,
+                        "falls": sum(r["falls"] for r in mine), "episodes": sum(r["episodes"] for r in mine),
+                        "meets_floor": share >= VERDICT_SHARE_FLOOR})
+
+    def by_user(w):  # user -> (mean crutch cost over the runs of weight w, every one of them walks)
+        mine = [r for r in users if r["trained_w"] == w]
+        return {u: (float(np.mean([r["crutch_cost"] for r in mine if r["user"] == u])),
+                    all(r["crutch_gait"] for r in mine if r["user"] == u)) for u in dict.fromkeys(r["user"] for r in mine)}
+
+    weights = sorted({r["trained_w"] for r in users})
+    reductions = []
+    if 0.0 in weights:
+        base = by_user(0.0)
+        for w in (w for w in weights if w != 0.0):
+            treat = by_user(w)
+            both = [u for u in base if u in treat]
+            walking = [u for u in both if base[u][1] and treat[u][1]]
+            row = {"trained_w": w, "users": len(both), "walking_users": len(walking)}
+            for key, chosen in (("all", both), ("walking", walking)):
+                point, lo, hi = paired_bootstrap_reduction([base[u][0] for u in chosen], [treat[u][0] for u in chosen])
+                row.update({f"reduction_{key}": point, f"reduction_{key}_ci": [lo, hi]})
+            reductions.append(row)
+    return {"verdict_share_floor": VERDICT_SHARE_FLOOR, "runs": per_run, "reductions": reductions}
+
+
+def summary_lines(summary: dict) -> list[str]:
+    """The summary of :func:`summarise_users` in plain words, one line per run and per reduction."""
+    lines = [f"{r['run']}: crutch gait on {r['verdict_users']}/{r['users']} users ({100 * r['verdict_share']:.0f} %, "
+             f"floor {100 * summary['verdict_share_floor']:.0f} %: {'met' if r['meets_floor'] else 'not met'}), "
+             f"{r['falls']} of {r['episodes']} episodes fell" for r in summary["runs"]]
+    pc = lambda x: "n/a" if x is None or not np.isfinite(x) else f"{x:.1f}"  # noqa: E731 - NaN (None in JSON)
+    for r in summary["reductions"]:
+        (lo, hi), (wlo, whi) = r["reduction_all_ci"], r["reduction_walking_ci"]
+        lines.append(f"w = {r['trained_w']:g}: crutch cost {pc(r['reduction_all'])} % below the baseline's over "
+                     f"{r['users']} users (95 % CI {pc(lo)} to {pc(hi)}); {pc(r['reduction_walking'])} % "
+                     f"(CI {pc(wlo)} to {pc(whi)}) over the {r['walking_users']} on which both walk")
+    return lines
+
+
 def write_users(rows: list[dict], out_dir: Path, meta: dict) -> list[Path]:
     """``users.csv`` (one row per run and user), ``users.json`` (the rows and how they were made) and
     ``users.png`` (:func:`plot_users`) in ``out_dir``."""
@@ -115,7 +170,8 @@ def write_users(rows: list[dict], out_dir: Path, meta: dict) -> list[Path]:
         w.writeheader()
         for r in rows:
             w.writerow({k: (f"{r[k]:.4g}" if isinstance(r[k], float) else r[k]) for k in COLUMNS})
-    (out_dir / "users.json").write_text(json.dumps(_jsonable({**meta, "rows": rows}), indent=2))
+    summary = summarise_users(rows)
+    (out_dir / "users.json").write_text(json.dumps(_jsonable({**meta, "summary": summary, "rows": rows}), indent=2))
     plot_users(rows, out_dir / "users.png")
     return [out_dir / n for n in ("users.csv", "users.json", "users.png")]
 
@@ -146,6 +202,10 @@ def plot_users(rows: list[dict], path: Path) -> Path:
             for r in rows:  # the run on its own subject, for reference
                 if r["run"] == run and r["height"] is None:
                     ax.axhline(r["crutch_load_user_bw"], color=colour, ls="--", lw=0.8)
+                    fell = f", {r['falls']} fell" if r["falls"] else ""
+                    ax.annotate(f"subject {r['crutch_gait_episodes']}/{r['episodes']}{fell}",
+                                (1.0, r["crutch_load_user_bw"]), xycoords=("axes fraction", "data"), ha="right",
+                                va="bottom", fontsize=7, color=colour)
         ax.set_xlabel(label)
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("mean crutch load [% of the user's weight]")
