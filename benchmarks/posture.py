@@ -44,6 +44,7 @@ def posture(run: Path, seconds: float, seed: int) -> dict[str, float]:
     from exocrutch.ppo import load_policy
     from exocrutch.study.evaluate import make_eval_env, rollout
     from exocrutch.study.gaitanalysis import CLINICAL_SIGN, analyse
+    from exocrutch.study.startstop import is_commanded, segment, walking_part
     from exocrutch.model import JOINTS
 
     policy = load_policy(run / "policy.pt")
@@ -58,8 +59,10 @@ def posture(run: Path, seconds: float, seed: int) -> dict[str, float]:
         cfg = env.unwrapped.config
     finally:
         env.close()
-    ga = analyse(tr)
     out: dict[str, float] = {"steps": float(tr.steps), "fell": float(tr.terminated)}
+    if is_commanded(tr):  # a commanded run: its walking part, as the gait analysis takes it
+        tr = segment(tr, *(walking_part(tr) or (0, tr.steps)))
+    ga = analyse(tr)
     knees, ankles = [], []
     for side in ("r", "l"):
         stance = ga.phases[f"foot_{side}"]
