@@ -255,6 +255,7 @@ def test_a_policy_on_a_user_reports_the_load_in_the_users_weight(tmp_path):
     assert not row["crutch_gait"]  # 0.3 s of standing is no gait
     files = write_users([{"run": "r", "split": "held_out", **row}], tmp_path / "out", {})
     assert all(p.stat().st_size > 0 for p in files)
+    assert "foot_slip_cm_per_step" in files[0].read_text().splitlines()[0].split(",")
 
 
 # --------------------------------------------------------------------------------------------- one controller

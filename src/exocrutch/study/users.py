@@ -27,7 +27,7 @@ GRAVITY = 9.81  # m/s², MuJoCo's default, the model's
 #: columns of users.csv, in order
 COLUMNS = ("run", "trained_w", "user", "split", "observed", "height", "mass", "sex", "bmi", "episodes", "crutch_gait",
            "crutch_gait_episodes", "falls", "seconds", "mean_velocity", "crutch_load_user_bw", "crutch_load_system_bw",
-           "crutch_cost", "failed")
+           "crutch_cost", "foot_slip_cm_per_step", "failed")
 
 
 #: ``observed``: whose model the observation's CoM inertia and velocity are computed with. "user": the user's
@@ -56,7 +56,8 @@ def evaluate_user(policy, run_dir: Path, user: User | None, seeds: Sequence[int]
             tr, _ = rollout(policy, env, s, max_steps)
             gait = analyse(tr, criteria)
             episodes.append({**episode_metrics(tr), "crutch_gait": gait.crutch_gait, "failed": gait.failed,
-                             "crutch_force_mean_n": float(np.mean(tr.crutch_force_r + tr.crutch_force_l))})
+                             "crutch_force_mean_n": float(np.mean(tr.crutch_force_r + tr.crutch_force_l)),
+                             "foot_slip_cm_per_step": gait.metrics["foot_slip_cm_per_step"]})
         human = user.mass if user is not None else _subject_mass(env)
         trained_w = float(env.unwrapped.config.w_crutch_reaction_force)
     finally:
@@ -72,7 +73,7 @@ def evaluate_user(policy, run_dir: Path, user: User | None, seeds: Sequence[int]
             "mean_velocity": mean("mean_velocity"),
             "crutch_load_user_bw": 100.0 * mean("crutch_force_mean_n") / (human * GRAVITY),
             "crutch_load_system_bw": mean("crutch_force_mean_bw"), "crutch_cost": mean("crutch_cost"),
-            "failed": " ".join(failed)}
+            "foot_slip_cm_per_step": mean("foot_slip_cm_per_step"), "failed": " ".join(failed)}
 
 
 def _subject_mass(env) -> float:
@@ -169,7 +170,7 @@ def write_users(rows: list[dict], out_dir: Path, meta: dict) -> list[Path]:
         w = csv.DictWriter(f, fieldnames=COLUMNS)
         w.writeheader()
         for r in rows:
-            w.writerow({k: (f"{r[k]:.4g}" if isinstance(r[k], float) else r[k]) for k in COLUMNS})
+            w.writerow({k: (f"{r[k]:.4g}" if isinstance(r.get(k), float) else r.get(k)) for k in COLUMNS})
     summary = summarise_users(rows)
     (out_dir / "users.json").write_text(json.dumps(_jsonable({**meta, "summary": summary, "rows": rows}), indent=2))
     plot_users(rows, out_dir / "users.png")
