@@ -351,8 +351,8 @@ def test_ctrl_c_stops_a_sweep_cleanly_and_the_same_command_continues(tmp_path):
 
     root = tmp_path / "sweep"
     cmd = [sys.executable, "-m", "exocrutch.cli", "sweep", str(root), "--weights", "0", "--jobs", "1", *TINY,
-           "--set", "num_envs=1", "--set", "total_iterations=12", "--set", "checkpoint_every=10",
-           "--set", "select_after_training=false"]
+           "--set", "num_envs=1", "--set", "total_iterations=60", "--set", "checkpoint_every=10",
+           "--set", "select_after_training=false"]  # 60: the run must outlast a test process starved of CPU
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     progress = root / "w0-s0" / "progress.csv"
     deadline = time.monotonic() + 120
