@@ -351,9 +351,12 @@ def test_ctrl_c_stops_a_sweep_cleanly_and_the_same_command_continues(tmp_path):
 
     root = tmp_path / "sweep"
     cmd = [sys.executable, "-m", "exocrutch.cli", "sweep", str(root), "--weights", "0", "--jobs", "1", *TINY,
-           "--set", "num_envs=1", "--set", "total_iterations=60", "--set", "checkpoint_every=10",
-           "--set", "select_after_training=false"]  # 60: the run must outlast a test process starved of CPU
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+           "--set", "num_envs=1", "--set", "total_iterations=12", "--set", "checkpoint_every=10",
+           "--set", "select_after_training=false"]
+    # as a terminal starts it: SIGINT at its default, even where this suite runs as a background job of a
+    # non-interactive shell (`cmd &`), whose children inherit SIGINT ignored
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     progress = root / "w0-s0" / "progress.csv"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not (progress.is_file() and len(progress.read_text().splitlines()) > 2):
