@@ -87,8 +87,14 @@ def bootstrap_reduction(base: Sequence[float], treat: Sequence[float], n_boot: i
     rng = np.random.default_rng(seed)
     mb = base[rng.integers(0, base.size, (n_boot, base.size))].mean(1)
     mt = treat[rng.integers(0, treat.size, (n_boot, treat.size))].mean(1)
+    return _percentile_interval(point, mt, mb, level)
+
+
+def _percentile_interval(point: float, treat_means: np.ndarray, base_means: np.ndarray,
+                         level: float) -> tuple[float, float, float]:
+    """(point, lower, upper): the percentile interval of :func:`reduction` over the resamples' group means."""
     with np.errstate(divide="ignore", invalid="ignore"):
-        r = 100.0 * (1.0 - mt / mb)
+        r = 100.0 * (1.0 - treat_means / base_means)
     r = r[np.isfinite(r)]
     if r.size == 0:
         return point, float("nan"), float("nan")
@@ -111,11 +117,7 @@ def paired_bootstrap_reduction(base: Sequence[float], treat: Sequence[float], n_
     if len(pairs) < 2:
         return point, float("nan"), float("nan")
     idx = np.random.default_rng(seed).integers(0, len(pairs), (n_boot, len(pairs)))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        r = 100.0 * (1.0 - pairs[idx, 1].mean(1) / pairs[idx, 0].mean(1))
-    a = (1.0 - level) / 2.0
-    lo, hi = np.quantile(r[np.isfinite(r)], [a, 1.0 - a])
-    return point, float(lo), float(hi)
+    return _percentile_interval(point, pairs[idx, 1].mean(1), pairs[idx, 0].mean(1), level)
 
 
 def collect(sweep_dir: str | Path, evaluate_missing: bool = True, episodes: int = 5, max_steps: int = EPISODE_STEPS,

@@ -121,9 +121,10 @@ def summarise_users(rows: list[dict]) -> dict:
     per_run = []
     for run in dict.fromkeys(r["run"] for r in users):
         mine = [r for r in users if r["run"] == run]
-        share = sum(bool(r["crutch_gait"]) for r in mine) / len(mine)
+        passing = sum(bool(r["crutch_gait"]) for r in mine)
+        share = passing / len(mine)
         per_run.append({"run": run, "trained_w": mine[0]["trained_w"], "users": len(mine),
-                        "verdict_users": sum(bool(r["crutch_gait"]) for r in mine), "verdict_share": share,
+                        "verdict_users": passing, "verdict_share": share,
                         "falls": sum(r["falls"] for r in mine), "episodes": sum(r["episodes"] for r in mine),
                         "meets_floor": share >= VERDICT_SHARE_FLOOR})
 
