@@ -264,7 +264,8 @@ def test_gait_population_draws_a_training_user_per_episode_with_its_own_body_and
     from exocrutch.envs.vector import ExoCrutchVectorEnv
     from exocrutch.population import population
 
-    env = ExoCrutchVectorEnv(6, preset="gait_population", population_size=3, population_held_out=1)
+    env = ExoCrutchVectorEnv(6, preset="gait_population", population_size=3, population_held_out=1,
+                             crutch_force_reference_mass=79.0)
     sim = env.sim
     train = population("clinic", 3, 0, 1).train
     assert [u.name for u in sim.users] == [u.name for u in train]
@@ -281,9 +282,36 @@ def test_gait_population_draws_a_training_user_per_episode_with_its_own_body_and
         assert sim.qpos()[i, 2] == pytest.approx(ref.root_height)  # reset on the user's own reference gait
     _, _, _, _, info = env.step(np.zeros((6, sim.n_act)))
     assert np.all(info["imitation_error"] < 5e-3)  # the targets are each user's reference, not the subject's
+    # eq. 15 per body weight: each copy's displacements scaled by 79 kg over its own whole mass
+    mass = np.array([M.total_mass(sim.model_of(i)) for i in range(6)])
+    d = np.maximum(np.stack([info["crutch_displacement_r"], info["crutch_displacement_l"]]), 0.0) * 79.0 / mass
+    assert np.any(d > 0)
+    assert info["reward_crutch_reaction_force"] == pytest.approx(-sim.cfg.scales["crutch_reaction_force"]
+                                                                 * (d**2).sum(0))
     from exocrutch.envs.core import observation_layout
 
     assert obs.shape[1] == sum(size for _, size, _ in observation_layout(sim.n_act, True, sim.joints)) + 2
+
+
+def test_crutch_penalty_per_body_weight_charges_a_heavy_user_for_the_share_not_the_force():
+    from exocrutch.envs import EnvConfig, EnvConfigError
+    from exocrutch.envs.rewards import unweighted_terms
+
+    q = {k: np.zeros(2) for k in ("x_velocity", "y_position", "z_position", "trunk_pitch", "foot_flat_r",
+                                   "foot_flat_l", "hip_flexion_r", "hip_flexion_l", "imitation_error",
+                                   "end_effector_error", "support_match", "foot_support_match", "foot_slip_speed",
+                                   "swing_clearance_shortfall")}
+    # two copies, the second twice as heavy and pressing its crutch twice as far: the same share of its weight
+    q.update(crutch_displacement_r=np.array([0.004, 0.008]), crutch_displacement_l=np.zeros(2),
+             system_mass=np.array([79.0, 158.0]))
+    paper = unweighted_terms(q, np.zeros((2, 1)), EnvConfig())
+    assert paper["crutch_reaction_force"] == pytest.approx([-0.004**2, -0.008**2])  # the force: 4x
+    per_bw = unweighted_terms(q, np.zeros((2, 1)), EnvConfig(crutch_force_reference_mass=79.0))
+    assert per_bw["crutch_reaction_force"] == pytest.approx([-0.004**2, -0.004**2])  # the share: the same
+    assert per_bw["ensure_crutch_contact"] == pytest.approx(paper["ensure_crutch_contact"])  # eq. 17 unchanged
+    for bad in (0.0, -5.0, float("nan"), "heavy", True):
+        with pytest.raises(EnvConfigError, match="crutch_force_reference_mass"):
+            EnvConfig(crutch_force_reference_mass=bad)
 
 
 @pytest.mark.parametrize("kw,word", [(dict(population="gym"), "unknown population"),

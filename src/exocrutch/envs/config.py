@@ -110,6 +110,11 @@ class EnvConfig:
     orientation_target: float = PoseConfig.trunk_pitch
     # --- eq. 15 r_crutch_reaction_force
     crutch_force_exponent: int = 2  # §III squares the displacements; eq. 15 as printed is linear (1)
+    #: kg; beyond the paper (docs/users.md, "Crutch penalty per body weight"): eq. 15's displacements scaled by this
+    #: mass over the copy's whole mass (user + exoskeleton + crutches), so a heavy user's crutch load costs what the
+    #: same share of body weight costs the paper's subject (79.0 kg with its device) instead of (m / 79)² more.
+    #: None: the paper's penalty on the displacement itself
+    crutch_force_reference_mass: float | None = None
     # --- eq. 17 r_ensure_crutch_contact
     crutch_contact_threshold: float = 0.003  # m
     # --- the reference gait (beyond the paper; docs/presets.md "A real crutch gait")
@@ -254,6 +259,10 @@ class EnvConfig:
             raise EnvConfigError(f"frontal_axes={self.frontal_axes!r} needs frontal_plane=True")
         if not isinstance(self.frontal_plane, bool):
             raise EnvConfigError(f"frontal_plane={self.frontal_plane!r} is not allowed: it must be true or false")
+        ref = self.crutch_force_reference_mass
+        if ref is not None and (isinstance(ref, bool) or not isinstance(ref, (int, float)) or not 0 < ref < 1000):
+            raise EnvConfigError(f"crutch_force_reference_mass={ref!r} is not allowed: it must be None or a mass in "
+                                 "(0, 1000) kg")
         if self.crutch_force_exponent not in (1, 2):
             raise EnvConfigError(f"crutch_force_exponent={self.crutch_force_exponent!r} is not 1 or 2")
         object.__setattr__(self, "healthy_z_range", (float(lo), float(hi)))

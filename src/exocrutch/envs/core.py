@@ -501,6 +501,7 @@ class Sim:
             "foot_force_r": np.maximum(forces[:, 0:4], 0.0).sum(1),
             "foot_force_l": np.maximum(forces[:, 4:8], 0.0).sum(1),
         }
+        quantities["system_mass"] = self.body_weights / float(np.linalg.norm(self.model.opt.gravity))
         quantities["crutch_load_bw"] = (100.0 * (quantities["crutch_force_r"] + quantities["crutch_force_l"])
                                         / self.body_weights)
         quantities.update(self._gait_quantities(qp, np.maximum(forces, 0.0)))

@@ -115,6 +115,8 @@ def unweighted_terms(quantities: dict, action, cfg) -> dict:
     normalised action; ``cfg`` is an ``EnvConfig`` (targets and thresholds)."""
     lo, hi = cfg.healthy_z_range
     d_right, d_left = quantities["crutch_displacement_r"], quantities["crutch_displacement_l"]
+    per_weight = 1.0 if cfg.crutch_force_reference_mass is None else \
+        cfg.crutch_force_reference_mass / quantities["system_mass"]  # eq. 15 on the share of body weight
     return {
         # eq. 6 against the speed asked at this step (Sim.quantities: the command, docs/command.md)
         "walk": r_walk(quantities["x_velocity"], quantities.get("desired_velocity", cfg.desired_velocity), cfg.c_walk),
@@ -123,7 +125,8 @@ def unweighted_terms(quantities: dict, action, cfg) -> dict:
         "action": r_action(action),
         "orientation": r_orientation(quantities["trunk_pitch"], cfg.orientation_target),
         "flat_contact": r_flat_contact(quantities["foot_flat_r"], quantities["foot_flat_l"]),
-        "crutch_reaction_force": r_crutch_reaction_force(d_right, d_left, cfg.crutch_force_exponent),
+        "crutch_reaction_force": r_crutch_reaction_force(d_right * per_weight, d_left * per_weight,
+                                                         cfg.crutch_force_exponent),
         "hip_angle": r_hip_angle(quantities["hip_flexion_r"], quantities["hip_flexion_l"]),
         "ensure_crutch_contact": r_ensure_crutch_contact(d_right, d_left, cfg.crutch_contact_threshold),
         "imitation": r_imitation(quantities["imitation_error"], cfg.imitation_sigma),
