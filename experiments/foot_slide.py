@@ -27,9 +27,11 @@ from exocrutch.envs.core import STATE_SPEC
 from exocrutch.population import population
 from exocrutch.ppo import load_policy
 from exocrutch.study.evaluate import ContactKinematics, make_eval_env
+from exocrutch.study.gaitanalysis import FEET as GAIT_FEET, SUPPORT_POINTS, GaitCriteria
 
-FEET = (("right", slice(0, 4)), ("left", slice(4, 8)))  # model.FOOT_SPRINGS: heel med, heel lat, ball med, ball lat
-PRESSED = 10.0  # N, as the gait analysis's slip_load
+#: each foot's columns among the eight foot spheres (model.FOOT_SPRINGS order), the gait analysis's own
+FEET = tuple((name, list(SUPPORT_POINTS[foot])) for name, foot in zip(("right", "left"), GAIT_FEET))
+PRESSED = GaitCriteria().slip_load  # N: a sphere carrying more is pressed to the floor, as the verdict counts it
 
 
 def record(run: Path, user_name: str, seed: int, steps: int, smooth: float = 0.0, solver: dict | None = None):

@@ -259,10 +259,9 @@ class EnvConfig:
             raise EnvConfigError(f"frontal_axes={self.frontal_axes!r} needs frontal_plane=True")
         if not isinstance(self.frontal_plane, bool):
             raise EnvConfigError(f"frontal_plane={self.frontal_plane!r} is not allowed: it must be true or false")
-        ref = self.crutch_force_reference_mass
-        if ref is not None and (isinstance(ref, bool) or not isinstance(ref, (int, float)) or not 0 < ref < 1000):
-            raise EnvConfigError(f"crutch_force_reference_mass={ref!r} is not allowed: it must be None or a mass in "
-                                 "(0, 1000) kg")
+        if self.crutch_force_reference_mass is not None and not self.crutch_force_reference_mass > 0:  # typed above
+            raise EnvConfigError(f"crutch_force_reference_mass={self.crutch_force_reference_mass!r} is not allowed: "
+                                 "it must be None or a mass > 0 kg")
         if self.crutch_force_exponent not in (1, 2):
             raise EnvConfigError(f"crutch_force_exponent={self.crutch_force_exponent!r} is not 1 or 2")
         object.__setattr__(self, "healthy_z_range", (float(lo), float(hi)))
