@@ -112,6 +112,7 @@ def torsion(run: Path, steps: int, gains: list[str]) -> str:
         if terminated or truncated:
             break
         mujoco.mj_setState(sim.model, data, sim.state[0], STATE_SPEC)
+        data.ctrl[:] = sim.ctrl[0]  # the servos' last targets: without them the contact forces are another body's
         mujoco.mj_forward(sim.model, data)
         moments.append(foot_yaw_moments(sim.model, data, geoms))
     env.close()

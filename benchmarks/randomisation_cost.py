@@ -25,9 +25,13 @@ WORLDS = {"nominal (gait_frontal)": "gait_frontal", "varied (gait_robust)": "gai
 
 
 def steps_per_second(env_preset: str, iterations: int, root: Path) -> float:
+    return ppo_steps_per_second({"preset": env_preset, "num_threads": 1}, iterations, root)
+
+
+def ppo_steps_per_second(env_kwargs: dict, iterations: int, root: Path) -> float:
+    """The median env steps/s of ``iterations`` gait_frontal PPO iterations on ``env_kwargs``, the first left out."""
     cfg = PPOConfig.from_yaml(preset_path("gait_frontal"), total_iterations=iterations, checkpoint_every=0,
-                              tensorboard=False, progress_bar=False,
-                              env_kwargs={"preset": env_preset, "num_threads": 1})
+                              tensorboard=False, progress_bar=False, env_kwargs=env_kwargs)
     run = Path(tempfile.mkdtemp(dir=root))
     train(cfg, run / "run")
     with open(run / "run" / "progress.csv") as f:

@@ -13,6 +13,8 @@ One 20 s episode, reset seed 10000, the user's own body and reference gait (as `
     .venv/bin/python experiments/foot_slide.py runs/gait_population/knee20-w0-s0 clinic-02
     .venv/bin/python experiments/foot_slide.py runs/gait_population/knee20-w0-s0 clinic-02 --smooth 0.5
     .venv/bin/python experiments/foot_slide.py runs/gait_population/knee20-w0-s0 clinic-02 --impratio 10
+    .venv/bin/python experiments/foot_slide.py runs/gait_population/knee20-w0-s0 clinic-02 --friction 2
+    .venv/bin/python experiments/foot_slide.py results/gait_population/runs/w0-s0-more clinic-02 --physics-timestep 0.0005
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ import numpy as np
 from exocrutch.envs.core import STATE_SPEC
 from exocrutch.population import population
 from exocrutch.ppo import load_policy
-from exocrutch.study.evaluate import ContactKinematics, make_eval_env
+from exocrutch.study.evaluate import ContactKinematics, make_eval_env, physics_options
 from exocrutch.study.gaitanalysis import FEET as GAIT_FEET, SUPPORT_POINTS, GaitCriteria
 
 #: each foot's columns among the eight foot spheres (model.FOOT_SPRINGS order), the gait analysis's own
@@ -34,18 +36,28 @@ FEET = tuple((name, list(SUPPORT_POINTS[foot])) for name, foot in zip(("right", 
 PRESSED = GaitCriteria().slip_load  # N: a sphere carrying more is pressed to the floor, as the verdict counts it
 
 
-def record(run: Path, user_name: str, seed: int, steps: int, smooth: float = 0.0, solver: dict | None = None):
+def record(run: Path, user_name: str, seed: int, steps: int, smooth: float = 0.0, solver: dict | None = None,
+           friction: float | None = None, solref: tuple[float, float] | None = None,
+           physics_timestep: float | None = None):
     """Per control step: the foot spheres' lowest points [m], their material contact points' floor velocity
     [m/s], their spring loads [N]; and the actions. ``smooth`` > 0 low-passes the policy's actions
     (a ← smooth·a_before + (1 − smooth)·a); ``solver`` sets MuJoCo options (``impratio``, ``noslip_iterations``) on
-    the simulated model, the policy unchanged."""
+    the simulated model, the policy unchanged; ``friction`` the foot spheres' sliding friction coefficient (the
+    model's: 1; a contact takes the larger of its two geoms'); ``solref`` all contact spheres' MuJoCo solref (the
+    model's: (0.008, 1); negative values are stiffness and damping directly); ``physics_timestep`` MuJoCo's step
+    at the run's control rate (``EnvConfig.physics_timestep``; the model's: 2 ms)."""
     policy = load_policy(run / "policy.pt")
     user = {u.name: u for u in population().users}.get(user_name)
-    env = make_eval_env(run, steps, population=None, **({} if user is None else user.env_kwargs()))
+    env = make_eval_env(run, steps, population=None, **physics_options(run, physics_timestep),
+                        **({} if user is None else user.env_kwargs()))
     sim = env.unwrapped.sim
     for model in {id(x): x for x in sim._models}.values():
         for k, v in (solver or {}).items():
             setattr(model.opt, k, v)
+        if friction is not None:
+            model.geom_friction[sim.idx.spring_geoms[:8], 0] = friction
+        if solref is not None:
+            model.geom_solref[sim.idx.spring_geoms] = solref
     m, d = sim.model, mujoco.MjData(sim.model)
     geoms = sim.idx.spring_geoms[:8]
     radius = m.geom_size[geoms, 0]
@@ -57,6 +69,7 @@ def record(run: Path, user_name: str, seed: int, steps: int, smooth: float = 0.0
         a = a if not acts or smooth == 0 else smooth * acts[-1].reshape(a.shape) + (1 - smooth) * a
         obs, _, term, trunc, _ = env.step(a)
         mujoco.mj_setState(m, d, sim.state[0], STATE_SPEC)
+        d.ctrl[:] = sim.ctrl[0]  # the servos' last targets: without them the contact forces are another body's
         mujoco.mj_forward(m, d)
         velocity = []
         for g, r in zip(geoms, radius):
@@ -115,9 +128,20 @@ def main() -> None:
     ap.add_argument("--smooth", type=float, default=0.0, help="low-pass the actions: 0 (off) ... <1")
     ap.add_argument("--impratio", type=float, help="MuJoCo's impratio for the simulation (the model's: 100)")
     ap.add_argument("--noslip", type=int, help="MuJoCo's noslip_iterations for the simulation (the model's: 0)")
+    ap.add_argument("--friction", type=float, help="the foot spheres' friction coefficient (the model's: 1)")
+    ap.add_argument("--cone", choices=("elliptic", "pyramidal"), help="MuJoCo's friction cone (the model's: elliptic)")
+    ap.add_argument("--integrator", choices=("euler", "implicit", "implicitfast", "rk4"),
+                    help="MuJoCo's integrator (the model's: implicitfast)")
+    ap.add_argument("--solref", type=float, nargs=2, metavar=("A", "B"),
+                    help="the contact spheres' solref (the model's: 0.008 1; negative: stiffness, damping)")
+    ap.add_argument("--physics-timestep", type=float, help="MuJoCo's step [s] at the run's control rate (the model's: "
+                    "0.002)")
     a = ap.parse_args()
-    solver = {k: v for k, v in (("impratio", a.impratio), ("noslip_iterations", a.noslip)) if v is not None}
-    report(*record(a.run, a.user, a.seed, a.steps, a.smooth, solver))
+    cone = None if a.cone is None else int(getattr(mujoco.mjtCone, f"mjCONE_{a.cone.upper()}"))
+    integrator = None if a.integrator is None else int(getattr(mujoco.mjtIntegrator, f"mjINT_{a.integrator.upper()}"))
+    solver = {k: v for k, v in (("impratio", a.impratio), ("noslip_iterations", a.noslip), ("cone", cone),
+                                ("integrator", integrator)) if v is not None}
+    report(*record(a.run, a.user, a.seed, a.steps, a.smooth, solver, a.friction, a.solref, a.physics_timestep))
 
 
 if __name__ == "__main__":

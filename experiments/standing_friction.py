@@ -33,6 +33,7 @@ def standing_friction(impratio: float, steps: int = 400) -> dict[str, tuple[floa
     m = sim._models[0]
     d = mujoco.MjData(m)
     mujoco.mj_setState(m, d, sim.state[0], STATE_SPEC)
+    d.ctrl[:] = sim.ctrl[0]  # the servos' last targets: without them the contact forces are another body's
     mujoco.mj_forward(m, d)
     spheres, f6, out = set(int(g) for g in sim.idx.spring_geoms[:8]), np.zeros(6), {}
     for c in range(d.ncon):

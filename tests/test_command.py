@@ -1,6 +1,7 @@
 """A commanded speed, start from standing and stop (issue 31, docs/command.md): the command in the observation at
 the right step, the reference at each speed, the standing start, bad speeds."""
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -258,3 +259,38 @@ def test_velocity_error_of_a_start_walk_stop_counts_only_the_steady_walking():
     v = np.array([0.0, 0.05, 0.2, 0.25, 0.30, 0.20, 0.05, 0.0])
     assert velocity_mape(v, target, mode) == pytest.approx(100 * (0 + 0.05 + 0.05) / 0.25 / 3)
     assert velocity_mape(v, target) > 1e6  # every positive target counted: the start's 1e-9 m/s dominates
+
+
+def _com_speed(model, ref) -> np.ndarray:
+    """The whole model's forward CoM speed [m/s] over the reference's cycle, its pelvis advancing evenly plus the
+    reference's surge (``even_com``)."""
+    from exocrutch.envs.reference import pose
+
+    data, com = mujoco.MjData(model), []
+    for p in ref.phase:
+        pose(model, data, ref, p)
+        data.qpos[0] += ref.surge_at(np.array([p]))[0]
+        data.qpos[2] = ref.root_height_at(np.array([p]))[0]
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        com.append(data.subtree_com[0][0])
+    dt = ref.period / len(ref.phase)
+    return ref.velocity + (np.roll(com, -1) - np.roll(com, 1)) / (2 * dt)
+
+
+def test_even_com_reference_moves_the_whole_bodys_com_at_the_asked_speed():
+    plain, even = (Sim(EnvConfig.from_preset("gait_frontal", even_com=e)) for e in (False, True))
+    v = plain.ref.velocity
+    mape = [100 * np.mean(np.abs(_com_speed(s.model, s.ref) - v)) / v for s in (plain, even)]
+    assert mape[0] > 15 and mape[1] < 2, mape  # the limbs' swings move the CoM about an even pelvis
+    surge = even.ref.surge_at(even.ref.phase)
+    assert abs(surge.mean()) < 1e-9 and 0.01 < np.ptp(surge) < 0.08
+    stance = in_stance(even.ref.phase)
+    for k in range(4):  # a planted support stays where it is in the world: its place follows the pelvis' surge
+        world = even.ref.points[:, k, 0] + v * even.ref.phase * even.ref.period + surge
+        inner = stance[:, k] & np.roll(stance[:, k], 1) & np.roll(stance[:, k], -1)
+        runs = np.split(world[inner], np.flatnonzero(np.diff(np.flatnonzero(inner)) > 1) + 1)
+        assert max(np.ptp(r) for r in runs if len(r)) < 3e-3
+    rng = np.random.default_rng(0)
+    even.reset_state(0, rng)  # RSI: the pelvis' speed is the reference's at that phase, surge included
+    assert even.qvel()[0, 0] == pytest.approx(even.ref.root_speed_at(even.phase[:1])[0], abs=1e-9)

@@ -301,11 +301,15 @@ def evaluate(
                                           "this speed [m/s]; writes evaluation_v<SPEED>.json"),
     schedule: Optional[str] = typer.Option(None, help="a commanded run: this schedule T:SPEED,... from standing "
                                            "(0 = stop), e.g. 0:0.25,8:0; writes evaluation_schedule.json"),
+    physics_timestep: Optional[float] = typer.Option(None, "--physics-timestep", help="simulate at this MuJoCo "
+                                                     "step [s] (the run's: 0.002) with the run's control rate; "
+                                                     "writes evaluation[...]_dt<STEP>.json"),
 ):
     """Table V metrics and the gait analysis of each run (deterministic policy); writes evaluation.json/.csv in
     the run folder, or evaluation.local.json/.csv beside a committed evaluation.json (results/...)."""
     from exocrutch.study import GaitCriteria, evaluate_run
-    from exocrutch.study.evaluate import LOCAL_STEM, check_run, command_options, tracked_by_git, write_evaluation
+    from exocrutch.study.evaluate import (LOCAL_STEM, check_run, command_options, physics_options, tracked_by_git,
+                                          write_evaluation)
     from exocrutch.study.play import parse_schedule
 
     _at_least(episodes=(episodes, 1), steps=(steps, 1), weight=(weight, 0))
@@ -314,13 +318,14 @@ def evaluate(
         _fail("--speed and --schedule: give one of them")
     stem = "evaluation" if speed is None and schedule is None else (
         f"evaluation_v{speed:g}" if schedule is None else "evaluation_schedule")
+    stem += "" if physics_timestep is None else f"_dt{physics_timestep:g}"
     try:
         criteria = GaitCriteria.from_overrides(gait)
         plan = None if schedule is None else parse_schedule(schedule)
         commands = {}
         for r in runs:
             check_run(r)
-            commands[r] = command_options(Path(r), speed, plan)
+            commands[r] = {**command_options(Path(r), speed, plan), **physics_options(Path(r), physics_timestep)}
         for r in runs:
             res = evaluate_run(r, episodes=episodes, seeds=seed_list, max_steps=steps, weight=weight,
                                criteria=criteria, write=False, command=commands[r])
@@ -629,6 +634,8 @@ def users(
     observed: str = typer.Option("user", help="whose model the observation's CoM inertia and velocity use: user "
                                               "(a controller configured for the user) or subject (the run's own)"),
     out: Optional[Path] = typer.Option(None, help="folder for users.csv, users.json, users.png (needed with runs)"),
+    physics_timestep: Optional[float] = typer.Option(None, "--physics-timestep", help="simulate at this MuJoCo "
+                                                     "step [s] (the runs': 0.002) with each run's control rate"),
 ):
     """A population of virtual users (docs/users.md); with runs, each run's policy on each user: the gait verdict,
     speed, crutch load in % of the user's weight, falls, and a plot against height and mass."""
@@ -655,11 +662,13 @@ def users(
             check_run(r)
         if observed not in ("user", "subject"):
             _fail(f"--observed {observed!r} is not one of user, subject")
-        rows = evaluate_users(runs, chosen, parts, episodes, steps, with_subject=subject, observed=observed)
+        rows = evaluate_users(runs, chosen, parts, episodes, steps, with_subject=subject, observed=observed,
+                              physics_timestep=physics_timestep)
     except _study_errors() as e:
         _fail(str(e))
     meta = {"population": population, "n": n, "seed": seed, "held_out": held_out, "split": split,
-            "episodes": episodes, "steps": steps, "observed": observed, "runs": [str(r) for r in runs]}
+            "episodes": episodes, "steps": steps, "observed": observed, "physics_timestep": physics_timestep,
+            "runs": [str(r) for r in runs]}
     for path in write_users(rows, out, meta):
         typer.echo(f"wrote {path}")
     for r in rows:

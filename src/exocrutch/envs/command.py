@@ -174,7 +174,8 @@ class Commander:
         s[sim.q0 + sim.idx.joint_qpos] = q + rng.uniform(-c, c, q.shape[0])
         s[sim.v0 + sim.idx.joint_qvel] = dq + rng.uniform(-c, c, q.shape[0])
         s[sim.q0 + 2], s[sim.q0 + 3:sim.q0 + 7] = ref.root_height_at(sim.phase[i])[0], ref.root_quat
-        s[sim.v0] = self.speed[i]
+        surge = self._blend("walk", "surge_at", sim.phase[i:i + 1] + np.array([0.0, 1e-3]), self.speed[[i, i]])
+        s[sim.v0] = self.speed[i] + (surge[1] - surge[0]) / (1e-3 * self.period(self.speed[i]))  # even_com's surge
         y, vy = ref.pelvis_lateral(sim.phase[i])
         s[sim.q0 + 1], s[sim.v0 + 1] = y, vy * ref.period / self.period(self.speed[i])
 

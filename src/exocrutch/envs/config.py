@@ -72,6 +72,11 @@ class EnvConfig:
     #: cannot turn a planted foot about the vertical; needs ``frontal_plane``)
     frontal_axes: str = "urdf"
     frame_skip: int = 5  # physics steps of 2 ms per action: 100 Hz control
+    #: s; MuJoCo's step instead of the model's 2 ms (``ModelConfig.timestep``), for a finer simulation of the same
+    #: body: ``frame_skip`` then counts steps of this size, so keep frame_skip × physics_timestep = 0.01 s for the
+    #: 100 Hz control. At 2 ms the sprung soft contacts let loaded feet slide about 3× as far
+    #: as the converged physics does (docs/command.md, "Why the feet slide: the time step"). None: 2 ms
+    physics_timestep: float | None = None
     arm_control: str = "policy"  # "policy": the action includes the 4 arm torques; "pd": arms held by a PD
     #: "torque": the action is the motor torques (the paper). "pd": the action is joint-angle targets about the
     #: standing pose, tracked by a PD inside each motor (still clipped to the motor's torque limit)
@@ -203,6 +208,10 @@ class EnvConfig:
     #: sinking where a foot or crutch tip is ahead or behind so the limb reaches it no straighter (``reference.bob``);
     #: None: ``pelvis_drop`` and the IK decide it (gait_frontal: 35 deg mean in stance). docs/command.md, "Posture"
     stance_knee: float | None = None
+    #: the reference's pelvis surges against the limbs' swings so that the whole body's CoM, which eq. 6 and the
+    #: velocity MAPE measure, moves at the asked speed; False: the pelvis moves evenly and the CoM's speed swings
+    #: 21–23 % about it (MAPE; docs/command.md, "The CoM's speed in the reference")
+    even_com: bool = False
 
     NONNEGATIVE = ("frame_skip", "arm_pd_stiffness", "arm_pd_damping", "pd_leg_stiffness", "pd_leg_damping",
                    "pd_arm_stiffness", "pd_arm_damping", "pd_action_scale", "pd_frontal_action_scale",
@@ -250,6 +259,8 @@ class EnvConfig:
         if self.reference is not None and not (self.step_length > 0 and self.imitation_sigma > 0):
             raise EnvConfigError(f"step_length={self.step_length} and imitation_sigma={self.imitation_sigma} "
                                  "must be > 0")
+        if self.even_com and self.reference is None:
+            raise EnvConfigError("even_com=True needs a reference gait (reference='four_point')")
         if self.lateral_sway > 0 and not self.frontal_plane:
             raise EnvConfigError(f"lateral_sway={self.lateral_sway} needs frontal_plane=True (the sagittal model "
                                  "cannot move sideways)")
@@ -262,6 +273,9 @@ class EnvConfig:
         if self.crutch_force_reference_mass is not None and not self.crutch_force_reference_mass > 0:  # typed above
             raise EnvConfigError(f"crutch_force_reference_mass={self.crutch_force_reference_mass!r} is not allowed: "
                                  "it must be None or a mass > 0 kg")
+        if self.physics_timestep is not None and not 0 < self.physics_timestep <= 0.01:  # typed above; NaN fails
+            raise EnvConfigError(f"physics_timestep={self.physics_timestep!r} is not allowed: it must be None or a "
+                                 "time step in (0, 0.01] s")
         if self.crutch_force_exponent not in (1, 2):
             raise EnvConfigError(f"crutch_force_exponent={self.crutch_force_exponent!r} is not 1 or 2")
         object.__setattr__(self, "healthy_z_range", (float(lo), float(hi)))

@@ -35,10 +35,15 @@ def _user(cfg: EnvConfig) -> tuple:
 
 @functools.lru_cache(maxsize=CACHE_SIZE)
 def _compiled(urdf: str | None, xml_file: str | None, crutch_tip_lateral: float | None = None,
-              frontal_plane: bool = False, frontal_axes: str = "urdf", user: tuple = (None, None, None)) -> mujoco.MjModel:
+              frontal_plane: bool = False, frontal_axes: str = "urdf", user: tuple = (None, None, None),
+              timestep: float | None = None) -> mujoco.MjModel:
     if xml_file is not None:
-        return load_compiled(xml_file)
-    return build_model(_model_config(urdf, crutch_tip_lateral, frontal_plane, frontal_axes, user))
+        model = load_compiled(xml_file)
+    else:
+        model = build_model(_model_config(urdf, crutch_tip_lateral, frontal_plane, frontal_axes, user))
+    if timestep is not None:  # a run-time option: nothing compiled depends on it
+        model.opt.timestep = timestep
+    return model
 
 
 def _model_config(urdf: str | None, crutch_tip_lateral: float | None, frontal_plane: bool,
@@ -71,12 +76,13 @@ def _subject_size(cfg: EnvConfig) -> tuple[float, float]:
 
 def compiled_model(cfg: EnvConfig) -> mujoco.MjModel:
     """The (cached, shared: copy before editing) compiled model of ``cfg``."""
-    return _compiled(cfg.urdf, cfg.xml_file, cfg.crutch_tip_lateral, cfg.frontal_plane, cfg.frontal_axes, _user(cfg))
+    return _compiled(cfg.urdf, cfg.xml_file, cfg.crutch_tip_lateral, cfg.frontal_plane, cfg.frontal_axes, _user(cfg),
+                     cfg.physics_timestep)
 
 
 #: the EnvConfig fields the reference gait depends on (besides the model)
 REFERENCE_FIELDS = ("reference", "step_length", "desired_velocity", "foot_lift", "crutch_lift", "pelvis_drop",
-                    "crutch_shift", "foot_shift", "crutch_rise", "lateral_sway", "stance_knee")
+                    "crutch_shift", "foot_shift", "crutch_rise", "lateral_sway", "stance_knee", "even_com")
 
 
 @functools.lru_cache(maxsize=CACHE_SIZE)
@@ -333,7 +339,7 @@ class Sim:
         s[self.v0 + self.idx.joint_qvel] = qd[0] + rng.uniform(-c, c, q.shape[1])
         s[self.q0 + 2] = ref.root_height_at(self.phase[i])[0]
         s[self.q0 + 3:self.q0 + 7] = ref.root_quat
-        s[self.v0] = ref.velocity
+        s[self.v0] = ref.root_speed_at(self.phase[i:i + 1])[0]
         y, vy = ref.pelvis_lateral(self.phase[i])  # the feet's midline on y = 0
         s[self.q0 + 1], s[self.v0 + 1] = y, vy
 

@@ -31,6 +31,9 @@ from exocrutch.model import has_frontal_plane, joint_names
 SUPPORTS = ("foot_r", "foot_l", "crutch_r", "crutch_l")
 SWING_START = {"crutch_r": 0.0, "foot_l": 0.25, "crutch_l": 0.5, "foot_r": 0.75}
 SWING_SHARE = 0.25
+#: IK passes with the pelvis' surge (``even_com``): each takes the CoM's swing about the pelvis of the last
+#: solution; the third leaves the CoM's speed within about 1 % of the asked one (tests/test_command.py)
+EVEN_COM_PASSES = 3
 #: the middle of the left foot's swing, where the sway has the pelvis furthest over the right foot
 SWAY_PEAK_RIGHT = SWING_START["foot_l"] + SWING_SHARE / 2
 #: rad, the IK's initial guess for elbows and knees: on the bent side of their singular straight position
@@ -59,12 +62,27 @@ class GaitReference:
     #: m the pelvis is lower than ``root_height`` at each of ``phase`` (``stance_knee``: it bobs over the planted
     #: feet as a walker's does); None: level
     root_drop: np.ndarray | None = None
+    #: m the pelvis is ahead of its even advance at each of ``phase`` (``even_com``: it surges against the limbs'
+    #: swings so that the whole body's CoM moves evenly); None: the pelvis moves evenly
+    root_surge: np.ndarray | None = None
 
     def root_height_at(self, phase) -> np.ndarray:
         """The pelvis' height [m] at ``phase`` (N,)."""
         if self.root_drop is None:
             return np.full(np.shape(np.atleast_1d(phase)), self.root_height)
         return self.root_height - self._interpolate(self.root_drop, phase)
+
+    def surge_at(self, phase) -> np.ndarray:
+        """The pelvis' forward offset [m] from its even advance at ``phase`` (N,); 0 without ``even_com``."""
+        if self.root_surge is None:
+            return np.zeros(np.shape(np.atleast_1d(phase)))
+        return self._interpolate(self.root_surge, phase)
+
+    def root_speed_at(self, phase) -> np.ndarray:
+        """The pelvis' forward speed [m/s] at ``phase`` (N,): the cycle's speed plus the surge's rate."""
+        dphase = 1e-3
+        return self.velocity + (self.surge_at(np.asarray(phase) + dphase) - self.surge_at(phase)) / (
+            dphase * self.period)
 
     def pelvis_lateral(self, phase) -> tuple[np.ndarray, np.ndarray]:
         """The pelvis' sideways place [m] and speed [m/s] at ``phase`` (N,), relative to the feet's midline."""
@@ -299,18 +317,35 @@ def build_reference(model: mujoco.MjModel, cfg, samples: int = 200) -> GaitRefer
     phases = np.arange(samples) / samples
     joints = np.zeros((samples, len(joint_qpos)))
     drops = np.zeros(samples)
-    for _ in range(2):  # the second pass starts phase 0 from the end of the cycle: a periodic solution
+    surge = np.zeros(samples)
+    passes = 2 + (EVEN_COM_PASSES if getattr(cfg, "even_com", False) else 0)
+    for n in range(passes):  # the second pass starts phase 0 from the end of the cycle: a periodic solution
+        if n >= 2:  # even_com: the pelvis surges against the CoM's swing about it, then the legs are solved again
+            surge = -_com_ahead_of_pelvis(model, data, root, joints, joint_qpos, drops)
+            surge -= surge.mean()
         for k, p in enumerate(phases):
             plan = _targets(p, stand, stride, cfg)
-            targets = {s: root[:3] + t for s, t in plan.items()}
-            drops[k] = 0.0 if reach is None else bob(plan, stand, reach)
+            targets = {s: root[:3] + t - np.array([surge[k], 0.0, 0.0]) for s, t in plan.items()}
+            drops[k] = drops[k] if n >= 2 else 0.0 if reach is None else bob(plan, stand, reach)
             q = joints[k] = _solve(model, data, _sunk(root, drops[k]), targets, q, joint_qpos, joint_dof)
     dphase = 1.0 / samples
     vel = (np.roll(joints, -1, 0) - np.roll(joints, 1, 0)) / (2 * dphase * period)
     points = _support_table(model, data, root, joints, joint_qpos, drops)
     return GaitReference(phase=phases, joints=joints, joint_velocities=vel, points=points, root_height=float(root[2]),
                          root_quat=root[3:7].copy(), velocity=float(cfg.desired_velocity), period=float(period),
-                         sway=float(cfg.lateral_sway), root_drop=None if reach is None else drops)
+                         sway=float(cfg.lateral_sway), root_drop=None if reach is None else drops,
+                         root_surge=surge if passes > 2 else None)
+
+
+def _com_ahead_of_pelvis(model, data, root, joints, joint_qpos, drops) -> np.ndarray:
+    """(K,) m: how far the whole model's CoM is ahead of the pelvis in each solved pose of the cycle."""
+    out = np.zeros(len(joints))
+    for k, q in enumerate(joints):
+        data.qpos[:7], data.qpos[joint_qpos] = _sunk(root, drops[k]), q
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        out[k] = data.subtree_com[0][0] - data.qpos[0]
+    return out
 
 
 def _reach(model, data, root, q, joint_qpos, cfg) -> dict | None:

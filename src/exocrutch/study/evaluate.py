@@ -418,6 +418,28 @@ def command_options(run_dir: Path, speed: float | None = None, schedule=None) ->
         raise EvaluationError(str(e)) from None
 
 
+def physics_options(run_dir: Path, timestep: float | None) -> dict:
+    """The env options that simulate a run at MuJoCo step ``timestep`` [s] with its own control rate
+    (``EnvConfig.physics_timestep`` and the ``frame_skip`` that keeps the control step); {} for None.
+    EvaluationError in one line when ``timestep`` is not a whole fraction of the run's control step."""
+    from exocrutch.envs.config import EnvConfigError
+    from exocrutch.envs.core import compiled_model
+    from exocrutch.envs.exo_env import task_config
+
+    if timestep is None:
+        return {}
+    try:
+        cfg = task_config(**dict(load_run_config(run_dir).get("env_kwargs") or {}))
+        control = compiled_model(cfg).opt.timestep * cfg.frame_skip
+    except EnvConfigError as e:
+        raise EvaluationError(str(e)) from None
+    steps = round(control / timestep) if math.isfinite(timestep) and timestep > 0 else 0
+    if steps < 1 or abs(steps * timestep - control) > 1e-9:
+        raise EvaluationError(f"physics timestep {timestep!r} s is not allowed: it must divide the run's control "
+                              f"step of {control:g} s into whole steps (e.g. {control / 2:g}, {control / 10:g})")
+    return {"physics_timestep": float(timestep), "frame_skip": int(steps)}
+
+
 def eval_seeds(episodes: int, seeds: Iterable[int] | None = None) -> list[int]:
     return [int(s) for s in seeds] if seeds else [EVAL_SEED_BASE + i for i in range(episodes)]
 

@@ -20,7 +20,8 @@ import numpy as np
 from exocrutch import EPISODE_STEPS
 from exocrutch.population import User
 
-from .evaluate import EvaluationError, _jsonable, check_run, episode_metrics, eval_seeds, make_eval_env, rollout
+from .evaluate import (EvaluationError, _jsonable, check_run, episode_metrics, eval_seeds, make_eval_env,
+                       physics_options, rollout)
 from .gaitanalysis import GaitCriteria, analyse
 
 GRAVITY = 9.81  # m/s², MuJoCo's default, the model's
@@ -39,14 +40,16 @@ VERDICT_SHARE_FLOOR = 0.95
 
 
 def evaluate_user(policy, run_dir: Path, user: User | None, seeds: Sequence[int], max_steps: int,
-                  criteria: GaitCriteria, observed: str = "user") -> dict:
-    """One row: ``policy`` (of ``run_dir``) in the run's environment on ``user`` (None: the run's own subject)."""
+                  criteria: GaitCriteria, observed: str = "user", physics: dict | None = None) -> dict:
+    """One row: ``policy`` (of ``run_dir``) in the run's environment on ``user`` (None: the run's own subject);
+    ``physics``: env options of the simulation (``evaluate.physics_options``)."""
     if observed not in OBSERVED:
         raise EvaluationError(f"observed={observed!r} is not one of {', '.join(OBSERVED)}")
     # one body: the user (or the run's subject), also for a run trained on a population (gait_population)
-    env = make_eval_env(run_dir, max_steps, population=None, **({} if user is None else user.env_kwargs()))
+    physics = physics or {}
+    env = make_eval_env(run_dir, max_steps, population=None, **physics, **({} if user is None else user.env_kwargs()))
     if observed == "subject" and user is not None:
-        subject = make_eval_env(run_dir, max_steps, population=None)
+        subject = make_eval_env(run_dir, max_steps, population=None, **physics)
         sim = env.unwrapped.sim
         sim.set_copy_model(0, sim.model, observed=subject.unwrapped.sim.model)
         subject.close()
@@ -86,12 +89,13 @@ def _subject_mass(env) -> float:
 
 def evaluate_users(runs: Sequence[Path], users: Sequence[User], split: dict[str, str], episodes: int = 5,
                    max_steps: int = EPISODE_STEPS, with_subject: bool = True, progress: bool = True,
-                   observed: str = "user") -> list[dict]:
+                   observed: str = "user", physics_timestep: float | None = None) -> list[dict]:
     """Rows of :func:`evaluate_user` for every run × (its subject, then ``users``); ``split`` names each user's
-    part of the population."""
+    part of the population; ``physics_timestep`` [s] simulates at that MuJoCo step (None: the runs')."""
     from exocrutch.ppo import load_policy
 
     criteria, seeds = GaitCriteria(), eval_seeds(episodes)
+    physics = {Path(r): physics_options(Path(r), physics_timestep) for r in runs}  # bad input before the bar
     jobs = [(Path(r), u) for r in runs for u in ([None] if with_subject else []) + list(users)]
     if progress:
         from tqdm.auto import tqdm
@@ -104,7 +108,7 @@ def evaluate_users(runs: Sequence[Path], users: Sequence[User], split: dict[str,
                 policies[run] = load_policy(run / "policy.pt")
             except Exception as e:  # noqa: BLE001 - CheckpointError and friends: one line
                 raise EvaluationError(f"{run}: {e}") from None
-        row = evaluate_user(policies[run], run, user, seeds, max_steps, criteria, observed)
+        row = evaluate_user(policies[run], run, user, seeds, max_steps, criteria, observed, physics[run])
         rows.append({"run": run.name, "split": "subject" if user is None else split[user.name], **row})
     return rows
 
