@@ -76,7 +76,7 @@ def picture(rows: list[dict], path: Path, title: str) -> None:
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.legend()
-    fig.suptitle(title + " (mean ± sd over the episodes)")
+    fig.suptitle(title + " (mean ± sd over the episodes, falls included)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -94,7 +94,8 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     text = markdown(rows)
     (out / f"speeds{a.suffix}.md").write_text(f"`{a.baseline.name}` against `{a.agent.name}`\n\n" + text)
-    picture(rows, out / f"speeds{a.suffix}.png", f"{a.baseline.name} vs {a.agent.name}{a.suffix}")
+    sim = f", evaluation files *{a.suffix}" if a.suffix else ""
+    picture(rows, out / f"speeds{a.suffix}.png", f"{a.baseline.name} vs {a.agent.name}{sim}")
     print(text, end="")
     print(f"wrote {out / f'speeds{a.suffix}.md'} and {out / f'speeds{a.suffix}.png'}")
 

@@ -294,3 +294,18 @@ def test_even_com_reference_moves_the_whole_bodys_com_at_the_asked_speed():
     rng = np.random.default_rng(0)
     even.reset_state(0, rng)  # RSI: the pelvis' speed is the reference's at that phase, surge included
     assert even.qvel()[0, 0] == pytest.approx(even.ref.root_speed_at(even.phase[:1])[0], abs=1e-9)
+
+
+def test_footfall_of_a_start_walk_stop_episode_spans_all_of_it():
+    from types import SimpleNamespace
+
+    from exocrutch.study.gait import footfall_window
+
+    modes = np.r_[np.full(50, STAND), np.full(200, START), np.full(600, WALK), np.full(200, STOP), np.full(950, STAND)]
+    ga = SimpleNamespace(touchdowns={"foot_r": np.arange(300, 2000, 224)})  # a cycle every 2.24 s
+    commanded = SimpleNamespace(extra={"command_mode": modes}, steps=len(modes), dt=0.01)
+    walking = SimpleNamespace(extra={"command_mode": np.full(2000, WALK)}, steps=2000, dt=0.01)
+    assert footfall_window(commanded, ga) == (0, 2000)  # start, walk, stop and the quiet standing after it
+    at_once = SimpleNamespace(extra={"command_mode": modes[50:]}, steps=len(modes) - 50, dt=0.01)
+    assert footfall_window(at_once, ga) == (0, 1950)  # walk asked at 0 s: the first step is already the start
+    assert footfall_window(walking, ga) == (524, 1196)  # three cycles from the second touchdown, as before

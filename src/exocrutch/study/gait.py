@@ -9,11 +9,13 @@ from typing import Any
 import numpy as np
 
 from exocrutch import EPISODE_STEPS
+from exocrutch.envs.command import STAND, START, STOP
 
 from .gaitanalysis import (CLINICAL_NAME, CLINICAL_SIGN, SUPPORT_LABEL, SUPPORT_SHORT, SUPPORTS, GaitAnalysis,
                            GaitCriteria, analyse, cycle_angles, runs, sole_height)
 from .evaluate import EVAL_SEED_BASE, EvaluationError, check_run, make_eval_env, rollout
 from .plots import pyplot, save_figure
+from .startstop import is_commanded, segment
 
 #: colours of the four supports in every gait figure
 SUPPORT_COLOR = {"foot_r": "C0", "foot_l": "C2", "crutch_r": "C1", "crutch_l": "C3"}
@@ -78,7 +80,11 @@ def plot_strip(frames: list[np.ndarray], times: list[float], loaded: list[list[s
 
 def footfall_window(tr, ga: GaitAnalysis, cycles: int = 3, fallback_s: float = 5.0) -> tuple[int, int]:
     """Steps [a, b) of the footfall diagram: ``cycles`` right-foot gait cycles from its second touchdown (the
-    first step from standing left out), or the first ``fallback_s`` seconds where the feet do not cycle."""
+    first step from standing left out), or the first ``fallback_s`` seconds where the feet do not cycle. An
+    episode that starts from standing and is told to stop (a commanded schedule): all of it, start to stop."""
+    mode = np.asarray((tr.extra or {}).get("command_mode", []))
+    if mode.size and mode[0] in (STAND, START) and (mode == STOP).any():  # a walk command at 0 starts at once
+        return 0, tr.steps
     td = ga.touchdowns["foot_r"]
     if len(td) >= cycles + 2:
         return int(td[1]), int(td[1 + cycles])
@@ -89,6 +95,9 @@ def plot_footfall(tr, ga: GaitAnalysis, out: Path, title: str = "") -> Path:
     """The support diagram: when each of the four supports is loaded (bars) over a few gait cycles, and below it
     the height of each support's lowest point above the floor."""
     plt = pyplot()
+    verdict = ga  # the episode's (for a commanded one, its walking part's)
+    if is_commanded(tr):  # the analysis holds the walking part only; the diagram shows the steps of all of it
+        ga = analyse(segment(tr, 0, tr.steps), ga.criteria)
     a, b = footfall_window(tr, ga)
     t = np.arange(tr.steps) * tr.dt + tr.dt
     fig, (ax, ax_h) = plt.subplots(2, 1, figsize=(9.5, 5.6), sharex=True, gridspec_kw={"height_ratios": [1.1, 1]})
@@ -104,8 +113,9 @@ def plot_footfall(tr, ga: GaitAnalysis, out: Path, title: str = "") -> Path:
     ax.grid(axis="x", alpha=0.3)
     c = ga.criteria
     ax.set_title((title + "\n" if title else "") + f"loaded (bars): load above {100 * c.touchdown_bw:g} % body "
-                 f"weight, until below {100 * c.liftoff_bw:g} %; pattern: {ga.pattern}; crutch gait: "
-                 f"{'yes' if ga.crutch_gait else 'no'}", fontsize=9)
+                 f"weight, until below {100 * c.liftoff_bw:g} %; pattern: {verdict.pattern}; crutch gait: "
+                 f"{'yes' if verdict.crutch_gait else 'no'}" + (" (while walking)" if verdict is not ga else ""),
+                 fontsize=9)
     ax_h.axhline(0.0, color="0.3", lw=0.8)
     ax_h.axhline(100.0 * c.max_crutch_lift, color="0.4", ls=":", lw=1.0, label="highest crutch tip allowed")
     ax_h.axhline(c.min_swing_clearance_cm, color="0.4", ls="--", lw=0.8, label="least swing clearance")
