@@ -31,7 +31,6 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from exocrutch.envs.core import STATE_SPEC
 from exocrutch.model import FRONTAL_JOINTS
 from exocrutch.ppo.policy import load_policy
 from exocrutch.study.evaluate import EVAL_SEED_BASE, make_eval_env, rollout
@@ -103,7 +102,7 @@ def torsion(run: Path, steps: int, gains: list[str]) -> str:
     env = make_eval_env(run, max_steps=steps)
     set_gains(env, gains)
     sim, policy = env.unwrapped.sim, load_policy(run / "policy.pt")
-    data = mujoco.MjData(sim.model)
+    data = env.unwrapped.data  # the env keeps it at its state and motor targets
     geoms = list(sim.idx.spring_geoms[:8])  # the feet's spheres, right then left
     obs, _ = env.reset(seed=EVAL_SEED_BASE)
     moments = []
@@ -111,9 +110,6 @@ def torsion(run: Path, steps: int, gains: list[str]) -> str:
         obs, _, terminated, truncated, _ = env.step(policy.act(obs, deterministic=True))
         if terminated or truncated:
             break
-        mujoco.mj_setState(sim.model, data, sim.state[0], STATE_SPEC)
-        data.ctrl[:] = sim.ctrl[0]  # the servos' last targets: without them the contact forces are another body's
-        mujoco.mj_forward(sim.model, data)
         moments.append(foot_yaw_moments(sim.model, data, geoms))
     env.close()
     m = np.array(moments)

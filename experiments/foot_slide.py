@@ -25,7 +25,6 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from exocrutch.envs.core import STATE_SPEC
 from exocrutch.population import population
 from exocrutch.ppo import load_policy
 from exocrutch.study.evaluate import ContactKinematics, make_eval_env, physics_options
@@ -58,7 +57,7 @@ def record(run: Path, user_name: str, seed: int, steps: int, smooth: float = 0.0
             model.geom_friction[sim.idx.spring_geoms[:8], 0] = friction
         if solref is not None:
             model.geom_solref[sim.idx.spring_geoms] = solref
-    m, d = sim.model, mujoco.MjData(sim.model)
+    m, d = env.unwrapped.model, env.unwrapped.data  # the env keeps them at its state and motor targets
     geoms = sim.idx.spring_geoms[:8]
     radius = m.geom_size[geoms, 0]
     kin, v6, f6, cone, geom_set = ContactKinematics(m), np.zeros(6), np.zeros(6), [], set(int(g) for g in geoms)
@@ -68,9 +67,6 @@ def record(run: Path, user_name: str, seed: int, steps: int, smooth: float = 0.0
         a = np.asarray(policy.act(np.asarray(obs), deterministic=True))
         a = a if not acts or smooth == 0 else smooth * acts[-1].reshape(a.shape) + (1 - smooth) * a
         obs, _, term, trunc, _ = env.step(a)
-        mujoco.mj_setState(m, d, sim.state[0], STATE_SPEC)
-        d.ctrl[:] = sim.ctrl[0]  # the servos' last targets: without them the contact forces are another body's
-        mujoco.mj_forward(m, d)
         velocity = []
         for g, r in zip(geoms, radius):
             mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_GEOM, int(g), v6, 0)

@@ -17,7 +17,6 @@ import mujoco
 import numpy as np
 
 from exocrutch.envs import ExoCrutchEnv
-from exocrutch.envs.core import STATE_SPEC
 
 
 def standing_friction(impratio: float, steps: int = 400) -> dict[str, tuple[float, float]]:
@@ -30,11 +29,7 @@ def standing_friction(impratio: float, steps: int = 400) -> dict[str, tuple[floa
     for _ in range(steps):
         if env.step(np.zeros(env.action_space.shape))[2]:
             raise SystemExit(f"impratio {impratio}: the standing model fell")
-    m = sim._models[0]
-    d = mujoco.MjData(m)
-    mujoco.mj_setState(m, d, sim.state[0], STATE_SPEC)
-    d.ctrl[:] = sim.ctrl[0]  # the servos' last targets: without them the contact forces are another body's
-    mujoco.mj_forward(m, d)
+    m, d = env.model, env.data  # kept at the env's state and motor targets: without the targets, another body's forces
     spheres, f6, out = set(int(g) for g in sim.idx.spring_geoms[:8]), np.zeros(6), {}
     for c in range(d.ncon):
         con = d.contact[c]

@@ -82,7 +82,7 @@ def footfall_window(tr, ga: GaitAnalysis, cycles: int = 3, fallback_s: float = 5
     """Steps [a, b) of the footfall diagram: ``cycles`` right-foot gait cycles from its second touchdown (the
     first step from standing left out), or the first ``fallback_s`` seconds where the feet do not cycle. An
     episode that starts from standing and is told to stop (a commanded schedule): all of it, start to stop."""
-    mode = np.asarray((tr.extra or {}).get("command_mode", []))
+    mode = np.asarray(tr.extra["command_mode"]) if is_commanded(tr) else np.zeros(0)
     if mode.size and mode[0] in (STAND, START) and (mode == STOP).any():  # a walk command at 0 starts at once
         return 0, tr.steps
     td = ga.touchdowns["foot_r"]
