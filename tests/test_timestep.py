@@ -71,3 +71,14 @@ def test_cli_bad_physics_timestep_is_one_line_and_exit_2(command, capsys, tmp_pa
     err = capsys.readouterr().err
     assert e.value.code == 2 and err.count("\n") == 1 and "physics timestep 0.003 s is not allowed" in err, err
     assert sorted(p.name for p in run.iterdir()) == before and not (tmp_path / "out").exists()
+
+
+def test_gait_command_training_simulates_at_1_ms_with_the_100_hz_control():
+    from exocrutch.ppo import PPOConfig, preset_path
+
+    kwargs = dict(PPOConfig.from_yaml(preset_path("gait_command")).env_kwargs)
+    env = ExoCrutchEnv(**kwargs)
+    assert env.dt == pytest.approx(0.01) and env.unwrapped.model.opt.timestep == pytest.approx(0.001)
+    env.close()
+    # the environment preset itself keeps the model's 2 ms (the runs of 20-21 Dec reproduce from their configs)
+    assert compiled_model(EnvConfig.from_preset("gait_command")).opt.timestep == pytest.approx(0.002)

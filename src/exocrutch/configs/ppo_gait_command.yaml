@@ -2,12 +2,16 @@
 # "gait_command" preset (gait_frontal with a commanded speed of 0.15-0.45 m/s, episodes that begin in quiet
 # standing, stop commands), each policy chosen on 10 validation episodes by the steadiest rule, as gait_frontal.
 # experiments/queue.sh gait_command trains the baseline and w = 4e4, seeds 0-2.
+# Since 22 Dec 2026 the training simulates at a 1 ms MuJoCo step (100 Hz control kept): the 2 ms step's soft
+# contacts triple the feet's slip, and 1000 iterations from scratch at 1 ms walk where 2 ms did not (docs/command.md,
+# "Trained from scratch at 1 ms"). Before: 500 iterations at 2 ms (add --set total_iterations=500 --set
+# env_kwargs.physics_timestep=null --set env_kwargs.frame_skip=5 to repeat the 20-21 Dec runs).
 env_id: ExoCrutch-v0
-env_kwargs: {preset: gait_command, num_threads: 1}
+env_kwargs: {preset: gait_command, num_threads: 1, physics_timestep: 0.001, frame_skip: 10}
 num_envs: 16                # 16 copies x 128 steps = 2048 steps per iteration, as the paper preset
 vec_env_fn: exocrutch.envs.vector:from_ppo_config
 seed: 0
-total_iterations: 500        # 1.02 M steps; `exocrutch select` then picks the checkpoint that walks
+total_iterations: 1000       # 2.05 M steps, about 29 min beside a second run on 2 cores
 num_steps: 128
 clip_coef: 0.2
 update_epochs: 10
@@ -17,7 +21,7 @@ ent_coef_decay: 0.99
 gae_lambda: 0.95
 gamma: 0.99
 learning_rate: 0.0003
-anneal_lr: true             # v9: linear decay to 0 over the 500 iterations; v7 drifted late (docs/history.md)
+anneal_lr: true             # v9: linear decay to 0 over the iterations; v7 drifted late (docs/history.md)
 adam_eps: 1.0e-05
 vf_coef: 0.5
 clip_vloss: false
