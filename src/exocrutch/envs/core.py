@@ -513,6 +513,8 @@ class Sim:
         quantities.update(self._gait_quantities(qp, np.maximum(forces, 0.0)))
         if self.commander is not None:
             quantities.update(self.commander.quantities())
+        quantities["stop_travel_error"] = (np.zeros(self.n) if self.commander is None
+                                           else self.commander.travel_error(self.com[:, 0]))
         return quantities
 
     def step_outcome(self, action: np.ndarray):

@@ -110,6 +110,14 @@ def r_foot_support(foot_support_match):
     return foot_support_match
 
 
+def r_stop_travel(stop_travel_error):
+    """Beyond the paper, for commanded episodes (docs/command.md, "Why they stop with the feet apart"): ``−|x − x*|``
+    [m], the CoM's forward distance from where the reference has it while stopping and standing (``Commander``'s
+    anchor: the CoM at the stop command plus the termination's travel; 0 while starting or walking). Eq. 6 asks the
+    speed at each step; this asks where the body stops, so that an early overshoot is not free."""
+    return -np.abs(stop_travel_error)
+
+
 def unweighted_terms(quantities: dict, action, cfg) -> dict:
     """Each term of eq. 18 without its weight, from the ``quantities`` (see ``core.Sim.quantities``) and the
     normalised action; ``cfg`` is an ``EnvConfig`` (targets and thresholds)."""
@@ -135,6 +143,8 @@ def unweighted_terms(quantities: dict, action, cfg) -> dict:
         "foot_slip": r_foot_slip(quantities["foot_slip_speed"]),
         "swing_clearance": r_swing_clearance(quantities["swing_clearance_shortfall"]),
         "foot_support": r_foot_support(quantities["foot_support_match"]),
+        # 0 without a command (Sim.quantities always has it; hand-made quantities may not)
+        "stop_travel": r_stop_travel(quantities.get("stop_travel_error", np.zeros_like(quantities["x_velocity"]))),
     }
 
 
