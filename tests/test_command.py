@@ -334,7 +334,21 @@ def test_stop_travel_is_the_com_travel_beyond_the_asked_ramp_and_zero_while_walk
     assert np.abs(errors[modes == STAND]).max() > 1e-3  # the zero-action body does not stop where asked
 
 
-def test_stop_travel_is_off_in_every_preset():
+def test_stop_terms_are_off_in_every_preset():
     from exocrutch.envs.config import PRESETS
 
-    assert all(EnvConfig.from_preset(p).scales["stop_travel"] == 0.0 for p in PRESETS)
+    assert all(EnvConfig.from_preset(p).scales[t] == 0.0 for p in PRESETS for t in ("stop_travel", "stand_feet"))
+
+
+def test_stand_feet_is_the_feet_distance_the_quiet_standing_criterion_measures_only_while_standing(sim):
+    from exocrutch.study.gaitanalysis import SUPPORT_POINTS
+
+    _reset(sim)
+    _, q, _ = sim.step_outcome(np.zeros((1, sim.n_act)))
+    spheres = sim.foot_sphere_xy[0, :, 0]
+    right, left = (spheres[list(SUPPORT_POINTS[f])].mean() for f in ("foot_r", "foot_l"))
+    assert sim.commander.mode[0] == STAND and q["stand_feet_apart"][0] == pytest.approx(right - left)
+    for _ in range(30):  # starting: the term is off while the reference moves
+        sim.step(np.zeros((1, sim.n_act)))
+    terms, q, _ = sim.step_outcome(np.zeros((1, sim.n_act)))
+    assert sim.commander.mode[0] == START and q["stand_feet_apart"][0] == 0.0 == terms["stand_feet"][0]

@@ -302,7 +302,8 @@ def evaluate(
     schedule: Optional[str] = typer.Option(None, help="a commanded run: this schedule T:SPEED,... from standing "
                                            "(0 = stop), e.g. 0:0.25,8:0; writes evaluation_schedule.json"),
     physics_timestep: Optional[float] = typer.Option(None, "--physics-timestep", help="simulate at this MuJoCo "
-                                                     "step [s] (the run's: 0.002) with the run's control rate; "
+                                                     "step [s] (default: the run's own, 0.002 in most presets) "
+                                                     "with the run's control rate; "
                                                      "writes evaluation[...]_dt<STEP>.json"),
 ):
     """Table V metrics and the gait analysis of each run (deterministic policy); writes evaluation.json/.csv in
@@ -635,7 +636,8 @@ def users(
                                               "(a controller configured for the user) or subject (the run's own)"),
     out: Optional[Path] = typer.Option(None, help="folder for users.csv, users.json, users.png (needed with runs)"),
     physics_timestep: Optional[float] = typer.Option(None, "--physics-timestep", help="simulate at this MuJoCo "
-                                                     "step [s] (the runs': 0.002) with each run's control rate"),
+                                                     "step [s] (default: each run's own, 0.002 in most presets) "
+                                                     "with each run's control rate"),
 ):
     """A population of virtual users (docs/users.md); with runs, each run's policy on each user: the gait verdict,
     speed, crutch load in % of the user's weight, falls, and a plot against height and mass."""

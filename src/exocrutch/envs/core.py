@@ -15,6 +15,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
+from exocrutch.envs.command import STAND
 from exocrutch.envs.config import EnvConfig
 from exocrutch.envs.reference import build_reference, build_transient, in_stance, support_places, swing_lift
 from exocrutch.envs.rewards import foot_flat, reward_terms
@@ -513,8 +514,12 @@ class Sim:
         quantities.update(self._gait_quantities(qp, np.maximum(forces, 0.0)))
         if self.commander is not None:
             quantities.update(self.commander.quantities())
-        quantities["stop_travel_error"] = (np.zeros(self.n) if self.commander is None
+        zero = np.zeros(self.n)
+        quantities["stop_travel_error"] = (zero if self.commander is None
                                            else self.commander.travel_error(self.com[:, 0]))
+        feet_x = self.foot_sphere_xy[:, :, 0].reshape(self.n, 2, 4).mean(axis=2)  # right, left: as foot_x measures
+        quantities["stand_feet_apart"] = zero if self.commander is None else np.where(
+            self.commander.mode == STAND, feet_x[:, 0] - feet_x[:, 1], 0.0)
         return quantities
 
     def step_outcome(self, action: np.ndarray):
