@@ -82,3 +82,18 @@ def test_gait_command_training_simulates_at_1_ms_with_the_100_hz_control():
     env.close()
     # the environment preset itself keeps the model's 2 ms (the runs of 20-21 Dec reproduce from their configs)
     assert compiled_model(EnvConfig.from_preset("gait_command")).opt.timestep == pytest.approx(0.002)
+
+
+def test_gait_population_training_simulates_at_1_ms_with_the_100_hz_control():
+    from exocrutch.ppo import PPOConfig, preset_path
+
+    ppo = PPOConfig.from_yaml(preset_path("gait_population"))
+    kwargs = dict(ppo.env_kwargs)
+    assert ppo.total_iterations == 1000
+    # the population's 15 models take minutes to build: the subject's body stands for them (same step and skip)
+    kwargs.pop("num_threads")  # the simulator's, not the model's
+    cfg = EnvConfig.from_preset(kwargs.pop("preset"), **{**kwargs, "population": None, "observe_user": False})
+    model = compiled_model(cfg)
+    assert model.opt.timestep == pytest.approx(0.001) and cfg.frame_skip * model.opt.timestep == pytest.approx(0.01)
+    assert compiled_model(EnvConfig.from_preset("gait_population", population=None,
+                                                observe_user=False)).opt.timestep == pytest.approx(0.002)
