@@ -311,33 +311,10 @@ def test_footfall_of_a_start_walk_stop_episode_spans_all_of_it():
     assert footfall_window(walking, ga) == (524, 1196)  # three cycles from the second touchdown, as before
 
 
-def test_stop_travel_is_the_com_travel_beyond_the_asked_ramp_and_zero_while_walking(sim):
-    """The term (docs/command.md, "Why they stop with the feet apart") measures what experiments/stop_overshoot.py
-    integrates: ∫(v_CoM − v_asked) dt from the stop command on; it is 0 while starting and walking."""
-    _reset(sim)
-    steps = int(round(4 * sim.commander.period(0.3) / sim.dt))  # start, walk, stop and stand
-    errors, modes, beyond = [], [], []
-    for _ in range(steps):
-        sim.step(np.zeros((1, sim.n_act)))
-        terms, q, _ = sim.step_outcome(np.zeros((1, sim.n_act)))
-        modes.append(int(sim.commander.mode[0]))
-        errors.append(q["stop_travel_error"][0])
-        beyond.append((q["x_velocity"][0] - q["desired_velocity"][0]) * sim.dt)
-        assert terms["stop_travel"][0] == -sim.cfg.scales["stop_travel"] * abs(errors[-1])
-    modes, errors = np.array(modes), np.array(errors)
-    assert np.all(errors[(modes == START) | (modes == WALK)] == 0.0)
-    k0 = int(np.flatnonzero(modes == STOP)[0])
-    assert abs(errors[k0]) < 1e-9  # the anchor: where the CoM is when the termination begins
-    travel = np.cumsum(beyond[k0 + 1:])
-    assert (modes[k0 + 1:] == STAND).any()  # every step after it, stopping and then standing
-    assert np.allclose(errors[k0 + 1:], travel, atol=0.3 * sim.dt)  # sampled, not integrated: one step
-    assert np.abs(errors[modes == STAND]).max() > 1e-3  # the zero-action body does not stop where asked
-
-
-def test_stop_terms_are_off_in_every_preset():
+def test_stand_feet_is_off_in_every_preset():
     from exocrutch.envs.config import PRESETS
 
-    assert all(EnvConfig.from_preset(p).scales[t] == 0.0 for p in PRESETS for t in ("stop_travel", "stand_feet"))
+    assert all(EnvConfig.from_preset(p).scales["stand_feet"] == 0.0 for p in PRESETS)
 
 
 def test_stand_feet_is_the_feet_distance_the_quiet_standing_criterion_measures_only_while_standing(sim):

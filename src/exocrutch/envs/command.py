@@ -84,7 +84,6 @@ class Commander:
         self.command = np.zeros(n)  # what is asked [m/s]; 0: stop
         self.speed = np.full(n, self.grid[0])  # the reference's cruising speed
         self.elapsed = np.zeros(n, dtype=int)
-        self.anchor = np.zeros(n)  # where the CoM [m] began its stop or standing (nan: at the next query)
         self._times = [np.zeros(1)] * n  # each copy's schedule: control steps and speeds
         self._speeds = [np.zeros(1)] * n
         self._stand_state = None
@@ -141,16 +140,6 @@ class Commander:
                           0.0)
         return share * self.speed
 
-    def travel_error(self, com_x: np.ndarray) -> np.ndarray:
-        """(N,) the CoM's forward distance [m] from the reference's while stopping (the anchor plus the
-        termination's travel, ``pelvis_advance``) or standing (the anchor); 0 while starting or walking."""
-        travel = np.where(self.mode == STOP, pelvis_advance(self.sim.phase, "stop")[0], 0.0) * self.period(
-            self.speed) * self.speed
-        fresh = np.isnan(self.anchor)  # the first query of a stop or a standing start: no error yet
-        self.anchor[fresh] = com_x[fresh] - travel[fresh]
-        target = self.anchor + travel
-        return np.where((self.mode == STOP) | (self.mode == STAND), com_x - target, 0.0)
-
     def quantities(self) -> dict:
         """``info``'s command quantities: the command [m/s] and the reference's mode (``MODE_NAMES`` index)."""
         return {"command": self.command.copy(), "command_mode": self.mode.astype(np.float64)}
@@ -170,7 +159,7 @@ class Commander:
         self.command[i] = self._command_at(i)
         c = cfg.reset_noise_scale
         if standing:
-            self.mode[i], sim.phase[i], self.anchor[i] = STAND, 0.0, np.nan
+            self.mode[i], sim.phase[i] = STAND, 0.0
             self.speed[i] = np.clip(self.command[i] or self.grid[0], self.grid[0], self.grid[-1])
             s[:] = self.stand_state()
             s[sim.q0 + sim.idx.joint_qpos] += rng.uniform(-c, c, len(sim.idx.joint_qpos))  # angles only: quiet
@@ -211,10 +200,6 @@ class Commander:
         phase = sim.phase + self.rate()
         done = phase >= 1.0
         stop_now = done & (self.mode == WALK) & (self.command == 0)
-        stood = done & (self.mode == STOP)  # standing from here on: where the termination's travel ends
-        self.anchor = np.where(stood, self.anchor + pelvis_advance(1.0, "stop")[0] * self.period(self.speed)
-                               * self.speed, self.anchor)
-        self.anchor[stop_now] = np.nan  # the CoM where the termination begins, at the next query
         self.mode[done & (self.mode == START)] = WALK
         self.mode[done & (self.mode == STOP)] = STAND
         self.mode[stop_now] = STOP

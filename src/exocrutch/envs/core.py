@@ -514,12 +514,11 @@ class Sim:
         quantities.update(self._gait_quantities(qp, np.maximum(forces, 0.0)))
         if self.commander is not None:
             quantities.update(self.commander.quantities())
-        zero = np.zeros(self.n)
-        quantities["stop_travel_error"] = (zero if self.commander is None
-                                           else self.commander.travel_error(self.com[:, 0]))
-        feet_x = self.foot_sphere_xy[:, :, 0].reshape(self.n, 2, 4).mean(axis=2)  # right, left: as foot_x measures
-        quantities["stand_feet_apart"] = zero if self.commander is None else np.where(
-            self.commander.mode == STAND, feet_x[:, 0] - feet_x[:, 1], 0.0)
+        if self.commander is None:
+            quantities["stand_feet_apart"] = np.zeros(self.n)
+        else:
+            feet_x = self.foot_sphere_xy[:, :, 0].reshape(self.n, 2, 4).mean(axis=2)  # right, left: as foot_x
+            quantities["stand_feet_apart"] = np.where(self.commander.mode == STAND, feet_x[:, 0] - feet_x[:, 1], 0.0)
         return quantities
 
     def step_outcome(self, action: np.ndarray):

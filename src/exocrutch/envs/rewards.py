@@ -110,14 +110,6 @@ def r_foot_support(foot_support_match):
     return foot_support_match
 
 
-def r_stop_travel(stop_travel_error):
-    """Beyond the paper, for commanded episodes (docs/command.md, "Why they stop with the feet apart"):
-    ``−|x − x*|`` [m], the CoM's forward distance from where the reference has it while stopping and standing
-    (``Commander``'s anchor: the CoM at the stop command plus the termination's travel; 0 while starting or
-    walking). Eq. 6 asks the speed at each step; this asks where the body stops, so an overshoot is not free."""
-    return -np.abs(stop_travel_error)
-
-
 def r_stand_feet(stand_feet_apart):
     """Beyond the paper, for commanded episodes: ``−|x_r − x_l|`` [m], the feet's forward distance (each the mean of
     its contact spheres, as the quiet-standing criterion measures it) while the reference stands, 0 otherwise. The
@@ -152,7 +144,6 @@ def unweighted_terms(quantities: dict, action, cfg) -> dict:
         "swing_clearance": r_swing_clearance(quantities["swing_clearance_shortfall"]),
         "foot_support": r_foot_support(quantities["foot_support_match"]),
         # 0 without a command (Sim.quantities always has it; hand-made quantities may not)
-        "stop_travel": r_stop_travel(quantities.get("stop_travel_error", np.zeros_like(quantities["x_velocity"]))),
         "stand_feet": r_stand_feet(quantities.get("stand_feet_apart", np.zeros_like(quantities["x_velocity"]))),
     }
 
