@@ -6,7 +6,10 @@ with the feet apart"): one start-walk-stop episode (walk at 0.25 m/s, stop at 10
 * per second after the stop: the feet's forward distance (quiet standing asks ≤ ``quiet_feet_apart``), the CoM
   speed over ``quiet_hold_s`` and each support's mean load [% BW] and loaded share (the gait analysis' phases).
 
-    .venv/bin/python experiments/stop_overshoot.py RUN [RUN ...]
+    .venv/bin/python experiments/stop_overshoot.py RUN [RUN ...] [--closing-step]
+
+``--closing-step`` runs the episode with the reference's closing step (``command_closing_step``) whether or not the
+run was trained with it.
 """
 
 from __future__ import annotations
@@ -25,8 +28,9 @@ from exocrutch.study.startstop import StartStopCriteria, _phases
 SCHEDULE = ((0.0, 0.25), (10.0, 0.0))
 
 
-def report(run: Path) -> None:
-    env = make_eval_env(run, **command_options(run, schedule=SCHEDULE))
+def report(run: Path, closing_step: bool = False) -> None:
+    extra = {"command_closing_step": True} if closing_step else {}
+    env = make_eval_env(run, **command_options(run, schedule=SCHEDULE), **extra)
     tr, _ = rollout(load_policy(run / "policy.pt"), env, seed=EVAL_SEED_BASE)
     env.close()
     mode, asked = np.asarray(tr.extra["command_mode"]), np.asarray(tr.extra["desired_velocity"])
@@ -51,8 +55,10 @@ def report(run: Path) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("runs", type=Path, nargs="+")
-    for run in ap.parse_args().runs:
-        report(run)
+    ap.add_argument("--closing-step", action="store_true", help="the reference's closing step on (command_closing_step)")
+    args = ap.parse_args()
+    for run in args.runs:
+        report(run, args.closing_step)
 
 
 if __name__ == "__main__":

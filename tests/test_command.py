@@ -329,3 +329,40 @@ def test_stand_feet_is_the_feet_distance_the_quiet_standing_criterion_measures_o
         sim.step(np.zeros((1, sim.n_act)))
     terms, q, _ = sim.step_outcome(np.zeros((1, sim.n_act)))
     assert sim.commander.mode[0] == START and q["stand_feet_apart"][0] == 0.0 == terms["stand_feet"][0]
+
+
+def test_closing_step_pose_moves_only_the_right_foot_and_keeps_every_support_on_the_floor():
+    from exocrutch.envs.core import reference_gait
+
+    cfg = EnvConfig.from_preset("gait_frontal", command_reference_speeds=GRID, command_schedule=SCHEDULE)
+    joints, points = reference_gait(cfg, "close").at(np.array([0.0, 0.1, -0.1]))
+    assert np.abs(joints[0]).max() < 1e-9 and np.abs(points[0]).max() < 1e-9  # offset 0: the standing pose
+    for k, dx in ((1, 0.1), (2, -0.1)):
+        assert points[k, 0, 0] == pytest.approx(dx, abs=0.005)  # the right foot moved by the offset ...
+        assert np.abs(points[k, 1:, 0]).max() < 0.005  # ... every other support where it stands ...
+        assert np.abs(points[k, :, 1]).max() < 0.005  # ... and all four on the floor
+        assert np.abs(joints[k]).max() > 0.05  # the legs' angles do change
+
+
+def test_closing_step_aims_the_last_foot_beside_the_left_foot_where_it_stands():
+    cfg = EnvConfig.from_preset("gait_frontal", command_reference_speeds=GRID, command_schedule=SCHEDULE,
+                                command_closing_step=True)
+    sim = Sim(cfg, num_envs=1)
+    _reset(sim)
+    c, left = sim.commander, 1  # SUPPORTS: foot_r, foot_l, ...
+    assert c.closing_weight(sim.phase)[0] == 1.0 and c.closing_offset[0] == 0.0  # a standing start: no offset
+    stopped, before = False, None
+    for _ in range(int(round(5 * c.period(0.3) / sim.dt))):  # start, walk, stop: into standing again
+        if c.mode[0] == WALK:
+            assert c.closing_weight(sim.phase)[0] == 0.0
+        stopped |= c.mode[0] == STOP
+        before = sim.support_places[0, left, 0]  # what the commander sees at its last aim
+        sim.step(np.zeros((1, sim.n_act)))
+        if stopped and c.mode[0] == STAND:
+            break
+    assert c.mode[0] == STAND
+    offset = before - c.stand_points[left, 0]
+    assert c.closing_offset[0] == pytest.approx(offset) and abs(offset) > 0.005
+    ref = c.reference("points_at", sim.phase)[0]
+    # the right foot's reference: beside the left foot as it stood when the stop ended
+    assert ref[0, 0] - before == pytest.approx(c.stand_points[0, 0] - c.stand_points[left, 0], abs=0.005)

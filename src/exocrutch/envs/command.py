@@ -9,7 +9,9 @@ command (its speed [m/s]; 0 is "stop") and a reference gait that follows it, in 
 * ``WALK``: the cycle, its tables interpolated between the speeds they were solved at
   (``command_reference_speeds``), step length from ``step_length_at`` and the phase rate ``v / (2 L(v))``; a new
   speed is followed at ``command_acceleration``;
-* ``STOP``: termination, from the cycle's phase 0 to standing with the feet side by side and both crutches planted.
+* ``STOP``: termination, from the cycle's phase 0 to standing with the feet side by side and both crutches planted;
+  with ``command_closing_step`` its last swing, the right foot's, lands beside the left foot where it stands
+  (``Commander.closing_weight``).
 
 A "stop" command is taken at the end of the current cycle; a walk command in ``STAND`` starts at once. The speed the
 reference asks at a step (``desired_velocity``: the ramp of a transient, the cruising speed, 0 standing) is the
@@ -24,7 +26,7 @@ import functools
 import numpy as np
 
 from exocrutch import EPISODE_STEPS
-from exocrutch.envs.reference import in_stance, pelvis_advance, swing_lift
+from exocrutch.envs.reference import SUPPORTS, SWING_SHARE, SWING_START, in_stance, pelvis_advance, swing_lift
 
 STAND, START, WALK, STOP = 0, 1, 2, 3
 MODE_NAMES = ("stand", "start", "walk", "stop")
@@ -76,6 +78,8 @@ class Commander:
                 self.tables[kind] = [reference_gait(c, kind) for c in configs]
             stand = self.tables["start"][0]
             self.stand_joints, self.stand_points = stand.joints[0], stand.points[0]
+            if cfg.command_closing_step:
+                self.tables["close"] = reference_gait(configs[0], "close")  # the standing pose: any speed's
         else:
             self.stand_joints, self.stand_points = self.tables["walk"][0].joints[0], self.tables["walk"][0].points[0]
         self.periods = np.array([t.period for t in self.tables["walk"]])
@@ -84,6 +88,7 @@ class Commander:
         self.command = np.zeros(n)  # what is asked [m/s]; 0: stop
         self.speed = np.full(n, self.grid[0])  # the reference's cruising speed
         self.elapsed = np.zeros(n, dtype=int)
+        self.closing_offset = np.zeros(n)  # m: the right foot's place in the closing step, from its standing place
         self._times = [np.zeros(1)] * n  # each copy's schedule: control steps and speeds
         self._speeds = [np.zeros(1)] * n
         self._stand_state = None
@@ -119,7 +124,18 @@ class Commander:
             sel = self.mode == mode
             if sel.any():
                 out[sel] = self._blend(kind, what, phase[sel], self.speed[sel])
+        if "close" in self.tables:
+            joints, points = self.tables["close"].at(self.closing_weight(phase) * self.closing_offset)
+            out += joints if what == "joints_at" else points
         return out
+
+    def closing_weight(self, phase) -> np.ndarray:
+        """How much of the closing step each copy's reference has at ``phase``: rising over the right foot's
+        swing in ``STOP`` (minimum jerk, as the swing), whole in ``STAND``, falling over its swing in ``START``
+        (which carries the foot back to the cycle's place), none walking."""
+        tau = np.clip((np.asarray(phase, float) - SWING_START["foot_r"]) / SWING_SHARE, 0.0, 1.0)
+        rise = tau ** 3 * (10 - 15 * tau + 6 * tau ** 2)
+        return np.select([self.mode == STOP, self.mode == STAND, self.mode == START], [rise, 1.0, 1.0 - rise], 0.0)
 
     def rate(self) -> np.ndarray:
         """Cycles per control step of each copy's reference (0 standing)."""
@@ -156,6 +172,7 @@ class Commander:
         self._times[i] = np.array([int(round(t / sim.dt)) for t, _ in schedule])
         self._speeds[i] = np.array([v for _, v in schedule])
         self.elapsed[i] = 0
+        self.closing_offset[i] = 0.0
         self.command[i] = self._command_at(i)
         c = cfg.reset_noise_scale
         if standing:
@@ -197,6 +214,11 @@ class Commander:
         """One control step: the phase moves at the mode's rate, modes change at the ends of transients and cycles,
         then the command of the new step applies."""
         sim = self.sim
+        if "close" in self.tables:  # the last swing aims beside the left foot as it stands now (frozen standing)
+            aiming = (self.mode == STOP) & (sim.phase >= SWING_START["foot_r"])
+            left = SUPPORTS.index("foot_l")
+            self.closing_offset = np.where(
+                aiming, sim.support_places[:, left, 0] - self.stand_points[left, 0], self.closing_offset)
         phase = sim.phase + self.rate()
         done = phase >= 1.0
         stop_now = done & (self.mode == WALK) & (self.command == 0)

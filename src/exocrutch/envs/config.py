@@ -204,6 +204,9 @@ class EnvConfig:
     step_length_exponent: float = 0.42
     step_length_max: float = 0.33  # m
     command_acceleration: float = 0.2  # m/s²: how fast the reference follows a new speed while walking
+    #: a stop's last swing (the right foot) lands beside the left foot where that foot actually stands, not at its
+    #: standing place relative to the pelvis (``Commander``; docs/command.md "The closing step"); off in every preset
+    command_closing_step: bool = False
     #: deg; the reference's stance knee: the pelvis set at the height where the standing knees flex this much, and
     #: sinking where a foot or crutch tip is ahead or behind so the limb reaches it no straighter (``reference.bob``);
     #: None: ``pelvis_drop`` and the IK decide it (gait_frontal: 35 deg mean in stance). docs/command.md, "Posture"

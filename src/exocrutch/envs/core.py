@@ -17,7 +17,7 @@ from mujoco import rollout as mj_rollout
 
 from exocrutch.envs.command import STAND
 from exocrutch.envs.config import EnvConfig
-from exocrutch.envs.reference import build_reference, build_transient, in_stance, support_places, swing_lift
+from exocrutch.envs.reference import build_closing_step, build_reference, build_transient, in_stance, support_places, swing_lift
 from exocrutch.envs.rewards import foot_flat, reward_terms
 from exocrutch.model import (FRONTAL_JOINTS, JOINTS, SPRINGS, Indices, ModelConfig, arm_joint_names, build_model,
                              copy_model, joint_names, leg_joint_names, load_compiled, total_mass)
@@ -92,6 +92,8 @@ def _reference(urdf: str | None, xml_file: str | None, crutch_tip_lateral: float
     cfg = EnvConfig(urdf=urdf, xml_file=xml_file, crutch_tip_lateral=crutch_tip_lateral,
                     frontal_plane=frontal_plane, frontal_axes=frontal_axes, action_mode="pd",
                     user_height=user[0], user_mass=user[1], user_sex=user[2], **dict(zip(REFERENCE_FIELDS, plan)))
+    if kind == "close":  # the closing step of a stop (envs.command)
+        return build_closing_step(compiled_model(cfg), cfg)
     if kind != "cycle":  # gait initiation or termination (envs.command)
         return build_transient(compiled_model(cfg), cfg, kind)
     return build_reference(compiled_model(cfg), cfg)
@@ -99,7 +101,8 @@ def _reference(urdf: str | None, xml_file: str | None, crutch_tip_lateral: float
 
 def reference_gait(cfg: EnvConfig, kind: str = "cycle"):
     """The reference gait of ``cfg`` (solved once per model and plan, then cached), or None; ``kind``: "cycle", or
-    the transients "start" and "stop" (``reference.build_transient``)."""
+    the transients "start" and "stop" (``reference.build_transient``), or "close": the closing step's table
+    (``reference.build_closing_step``)."""
     if cfg.reference is None:
         return None
     return _reference(cfg.urdf, cfg.xml_file, cfg.crutch_tip_lateral, cfg.frontal_plane, cfg.frontal_axes,

@@ -438,3 +438,53 @@ def build_transient(model: mujoco.MjModel, cfg, kind: str, samples: int = 100) -
     return GaitReference(phase=phases, joints=joints, joint_velocities=vel, points=points, root_height=float(root[2]),
                          root_quat=root[3:7].copy(), velocity=float(cfg.desired_velocity), period=float(period),
                          sway=float(cfg.lateral_sway), periodic=False, root_drop=None if reach is None else drops)
+
+
+# =============================================================================================
+# the closing step of a stop (docs/command.md "The closing step")
+# =============================================================================================
+#: m, the right foot's offsets from its standing place the closing step's table is solved at; an offset beyond
+#: them is clipped (the stops measured leave the feet 8-12 cm apart, the reference alone 15 cm)
+CLOSING_OFFSETS = tuple(np.linspace(-0.2, 0.2, 9))
+
+
+@dataclass(frozen=True)
+class ClosingStep:
+    """The standing pose with the right foot ``offsets`` [m] forward of its standing place (K,), as changes from
+    the standing pose: joint angles (K, n_joints) and support places (K, 4, 2), the pelvis sunk as the cycle's
+    (``bob``) where the foot is further than the leg reaches standing."""
+
+    offsets: np.ndarray
+    joints: np.ndarray
+    points: np.ndarray
+
+    def at(self, offset) -> tuple[np.ndarray, np.ndarray]:
+        """(N, n_joints), (N, 4, 2): the changes for each copy's ``offset`` (N,) [m], linear between the solved
+        offsets, clipped to their range."""
+        x = np.clip(np.asarray(offset, np.float64), self.offsets[0], self.offsets[-1])
+        k = np.clip(np.searchsorted(self.offsets, x, side="right") - 1, 0, len(self.offsets) - 2)
+        w = (x - self.offsets[k]) / (self.offsets[k + 1] - self.offsets[k])
+        joints = (1 - w)[:, None] * self.joints[k] + w[:, None] * self.joints[k + 1]
+        points = (1 - w)[:, None, None] * self.points[k] + w[:, None, None] * self.points[k + 1]
+        return joints, points
+
+
+def build_closing_step(model: mujoco.MjModel, cfg, offsets=CLOSING_OFFSETS) -> ClosingStep:
+    """Solve the standing pose of ``cfg`` on ``model`` with the right foot moved forward by each of ``offsets``
+    (every other support where it stands), from the standing solution (offset 0 is the standing pose)."""
+    data, joint_qpos, joint_dof, root, stand, q0 = _standing(model, cfg)
+    reach = _reach(model, data, root, q0, joint_qpos, cfg)
+    offsets = np.asarray(offsets, np.float64)
+    joints = np.zeros((len(offsets), len(joint_qpos)))
+    drops = np.zeros(len(offsets))
+    order = np.argsort(np.abs(offsets))  # outward from 0, each solved from its inner neighbour's solution
+    for k in order:
+        plan = {s: p + (np.array([offsets[k], 0.0, 0.0]) if s == "foot_r" else 0.0) for s, p in stand.items()}
+        inner = [j for j in order[:list(order).index(k)] if np.sign(offsets[j]) in (0, np.sign(offsets[k]))]
+        q = joints[inner[-1]] if inner else q0
+        drops[k] = 0.0 if reach is None else bob(plan, stand, reach)
+        joints[k] = _solve(model, data, _sunk(root, drops[k]), {s: root[:3] + t for s, t in plan.items()}, q,
+                           joint_qpos, joint_dof, iters=300)
+    points = _support_table(model, data, root, joints, joint_qpos, drops)
+    zero = int(np.argmin(np.abs(offsets)))
+    return ClosingStep(offsets=offsets, joints=joints - joints[zero], points=points - points[zero])
