@@ -235,3 +235,23 @@ def test_report_gains_a_robustness_section_only_when_the_suite_has_run(tmp_path)
     (tmp_path / "stress.md").write_text("| run | kick |\n")
     html = "\n".join(report_section(tmp_path))
     assert "Robustness" in html and "| run | kick |" in html
+
+
+def test_a_quick_suites_pictures_draw_the_four_kick_directions_it_ran(tmp_path, monkeypatch):
+    from pathlib import Path
+
+    from exocrutch.study import plots
+    from exocrutch.study.stress_report import load_results, plot_kick_polar, plot_survival
+
+    run = Path(__file__).parents[1] / "results" / "gait_robust" / "from_scratch_1ms" / "runs" / "w40000-s0-1ms"
+    results = load_results([run])  # a --quick suite: kicks forward, left, back and right
+    figures = []
+    real = plots.save_figure
+    monkeypatch.setattr(plots, "save_figure", lambda plt, fig, out: (figures.append(fig), real(plt, fig, out))[1])
+    plot_kick_polar(results, tmp_path / "polar.png")
+    polar = figures[-1].axes[0]
+    assert [t.get_text() for t in polar.get_xticklabels()] == ["forward", "left", "back", "right"]
+    median = [line for line in polar.get_lines() if line.get_label().startswith("w = 40000")]
+    assert len(median) == 1 and len(median[0].get_xdata()) == 5  # four directions, closed
+    plot_survival(results, tmp_path / "survival.png")
+    assert "mean over 4 directions" in figures[-1].axes[0].get_title()

@@ -163,6 +163,15 @@ def _family_curve(res: dict, family: str) -> tuple[list[float], list[float]]:
     return xs, [float(np.mean(shares[x])) for x in xs]
 
 
+def _kick_directions(results: dict[str, dict]) -> int:
+    """How many directions the kick family was run in (8, or 4 with ``--quick``): its conditions per magnitude."""
+    per_magnitude: dict[float, int] = {}
+    for c in next(iter(results.values()))["conditions"]:
+        if c["family"] == "kick":
+            per_magnitude[c["magnitude"]] = per_magnitude.get(c["magnitude"], 0) + 1
+    return max(per_magnitude.values(), default=0)
+
+
 def plot_survival(results: dict[str, dict], out: Path) -> Path:
     """One panel per family: share of episodes upright against magnitude; per crutch weight the mean over seeds
     (line) and the seeds' range (band)."""
@@ -181,13 +190,15 @@ def plot_survival(results: dict[str, dict], out: Path) -> Path:
             curves = [_family_curve(res, fam) for res in group]
             xs = curves[0][0]
             ys = np.array([c[1] for c in curves if c[0] == xs])
-            ax.plot(xs, ys.mean(axis=0), "o-", color=f"C{k}", label=f"{_label(w)} ({len(ys)} seeds)")
+            seeds = f"{len(ys)} seed" + ("s" if len(ys) > 1 else "")
+            ax.plot(xs, ys.mean(axis=0), "o-", color=f"C{k}", label=f"{_label(w)} ({seeds})")
             ax.fill_between(xs, ys.min(axis=0), ys.max(axis=0), color=f"C{k}", alpha=0.2)
         f = FAMILIES[fam]
         if f.everyday:
             lo, hi = f.everyday
             ax.axvspan(max(lo, min(xs)), min(hi, max(xs)), color="0.9", zorder=0)
-        ax.set_title(f"{fam.replace('_', ' ')}" + (" (mean over 8 directions)" if fam == "kick" else ""))
+        ax.set_title(f"{fam.replace('_', ' ')}" + (f" (mean over {_kick_directions(results)} directions)"
+                                                   if fam == "kick" else ""))
         ax.set_xlabel(f.units)
         ax.set_ylabel("share of episodes upright")
         ax.set_ylim(-0.05, 1.05)
@@ -205,7 +216,8 @@ def plot_kick_polar(results: dict[str, dict], out: Path) -> Path:
     plt = pyplot()
     fig = plt.figure(figsize=(5.5, 5.5))
     ax = fig.add_subplot(projection="polar")
-    names = list(DIRECTIONS)
+    measured = {d for r in results.values() for d in (r["margins"].get("kick_by_direction") or {})}
+    names = [d for d in DIRECTIONS if d in measured] or list(DIRECTIONS)  # --quick: four of the eight
     angles = np.radians([DIRECTIONS[d] for d in names] + [DIRECTIONS[names[0]]])
     for k, (w, group) in enumerate(_by_weight(results).items()):
         radii = []
@@ -220,7 +232,7 @@ def plot_kick_polar(results: dict[str, dict], out: Path) -> Path:
             ax.plot(angles, med + med[:1], "o-", color=f"C{k}", lw=2.2, label=f"{_label(w)}, median of {len(radii)}")
     ax.set_theta_zero_location("E")
     ax.set_xticks(np.radians([DIRECTIONS[d] for d in names]))
-    ax.set_xticklabels(["forward", "fwd-left", "left", "back-left", "back", "back-right", "right", "fwd-right"])
+    ax.set_xticklabels([d.replace("forward-", "fwd-") for d in names])
     ax.set_ylim(0, max(FAMILIES["kick"].magnitudes))
     ax.set_title("Kick margin by direction [m/s]\n(largest kick survived in ≥ 95 % of episodes)", fontsize=10)
     ax.legend(fontsize=8, loc="lower center", bbox_to_anchor=(0.5, -0.2))
