@@ -72,14 +72,15 @@ class Commander:
         self.grid = np.array(cfg.command_reference_speeds)
         configs = [speed_config(cfg, v) for v in self.grid]
         self.tables = {"walk": [reference_gait(c) for c in configs]}
+        self.closing = None  # reference.ClosingStep with command_closing_step (the stops need the transients)
         # the transients only where an episode can begin standing or stop (each costs an IK solve per speed)
         if cfg.command_schedule is not None or cfg.command_stand_share > 0 or cfg.command_stop_share > 0:
             for kind in ("start", "stop"):
                 self.tables[kind] = [reference_gait(c, kind) for c in configs]
             stand = self.tables["start"][0]
             self.stand_joints, self.stand_points = stand.joints[0], stand.points[0]
-            if cfg.command_closing_step:
-                self.tables["close"] = reference_gait(configs[0], "close")  # the standing pose: any speed's
+            if cfg.command_closing_step:  # the standing pose's, the same at every speed
+                self.closing = reference_gait(configs[0], "close")
         else:
             self.stand_joints, self.stand_points = self.tables["walk"][0].joints[0], self.tables["walk"][0].points[0]
         self.periods = np.array([t.period for t in self.tables["walk"]])
@@ -124,8 +125,8 @@ class Commander:
             sel = self.mode == mode
             if sel.any():
                 out[sel] = self._blend(kind, what, phase[sel], self.speed[sel])
-        if "close" in self.tables:
-            joints, points = self.tables["close"].at(self.closing_weight(phase) * self.closing_offset)
+        if self.closing is not None:
+            joints, points = self.closing.at(self.closing_weight(phase) * self.closing_offset)
             out += joints if what == "joints_at" else points
         return out
 
@@ -214,7 +215,7 @@ class Commander:
         """One control step: the phase moves at the mode's rate, modes change at the ends of transients and cycles,
         then the command of the new step applies."""
         sim = self.sim
-        if "close" in self.tables:  # the last swing aims beside the left foot as it stands now (frozen standing)
+        if self.closing is not None:  # the last swing aims beside the left foot as it stands (frozen standing)
             aiming = (self.mode == STOP) & (sim.phase >= SWING_START["foot_r"])
             left = SUPPORTS.index("foot_l")
             self.closing_offset = np.where(

@@ -17,7 +17,8 @@ from mujoco import rollout as mj_rollout
 
 from exocrutch.envs.command import STAND
 from exocrutch.envs.config import EnvConfig
-from exocrutch.envs.reference import build_closing_step, build_reference, build_transient, in_stance, support_places, swing_lift
+from exocrutch.envs.reference import (build_closing_step, build_reference, build_transient, in_stance, support_places,
+                                      swing_lift)
 from exocrutch.envs.rewards import foot_flat, reward_terms
 from exocrutch.model import (FRONTAL_JOINTS, JOINTS, SPRINGS, Indices, ModelConfig, arm_joint_names, build_model,
                              copy_model, joint_names, leg_joint_names, load_compiled, total_mass)

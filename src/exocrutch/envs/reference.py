@@ -471,20 +471,19 @@ class ClosingStep:
 
 def build_closing_step(model: mujoco.MjModel, cfg, offsets=CLOSING_OFFSETS) -> ClosingStep:
     """Solve the standing pose of ``cfg`` on ``model`` with the right foot moved forward by each of ``offsets``
-    (every other support where it stands), from the standing solution (offset 0 is the standing pose)."""
+    (increasing, 0 among them: the standing pose), every other support where it stands."""
     data, joint_qpos, joint_dof, root, stand, q0 = _standing(model, cfg)
     reach = _reach(model, data, root, q0, joint_qpos, cfg)
     offsets = np.asarray(offsets, np.float64)
     joints = np.zeros((len(offsets), len(joint_qpos)))
     drops = np.zeros(len(offsets))
-    order = np.argsort(np.abs(offsets))  # outward from 0, each solved from its inner neighbour's solution
-    for k in order:
-        plan = {s: p + (np.array([offsets[k], 0.0, 0.0]) if s == "foot_r" else 0.0) for s, p in stand.items()}
-        inner = [j for j in order[:list(order).index(k)] if np.sign(offsets[j]) in (0, np.sign(offsets[k]))]
-        q = joints[inner[-1]] if inner else q0
-        drops[k] = 0.0 if reach is None else bob(plan, stand, reach)
-        joints[k] = _solve(model, data, _sunk(root, drops[k]), {s: root[:3] + t for s, t in plan.items()}, q,
-                           joint_qpos, joint_dof, iters=300)
+    for side in (np.flatnonzero(offsets >= 0), np.flatnonzero(offsets < 0)[::-1]):  # outward from 0 (sorted)
+        q = q0  # each offset solved from its inner neighbour's solution: the IK stays on the stand pose's branch
+        for k in side:
+            plan = {s: p + (np.array([offsets[k], 0.0, 0.0]) if s == "foot_r" else 0.0) for s, p in stand.items()}
+            drops[k] = 0.0 if reach is None else bob(plan, stand, reach)
+            q = joints[k] = _solve(model, data, _sunk(root, drops[k]), {s: root[:3] + t for s, t in plan.items()},
+                                   q, joint_qpos, joint_dof, iters=300)
     points = _support_table(model, data, root, joints, joint_qpos, drops)
     zero = int(np.argmin(np.abs(offsets)))
     return ClosingStep(offsets=offsets, joints=joints - joints[zero], points=points - points[zero])

@@ -163,13 +163,10 @@ def _family_curve(res: dict, family: str) -> tuple[list[float], list[float]]:
     return xs, [float(np.mean(shares[x])) for x in xs]
 
 
-def _kick_directions(results: dict[str, dict]) -> int:
-    """How many directions the kick family was run in (8, or 4 with ``--quick``): its conditions per magnitude."""
-    per_magnitude: dict[float, int] = {}
-    for c in next(iter(results.values()))["conditions"]:
-        if c["family"] == "kick":
-            per_magnitude[c["magnitude"]] = per_magnitude.get(c["magnitude"], 0) + 1
-    return max(per_magnitude.values(), default=0)
+def _kick_directions(results: dict[str, dict]) -> list[str]:
+    """The directions the kick family was run in, in ``DIRECTIONS`` order: all 8, or 4 with ``--quick``."""
+    ran = {c["direction"] for r in results.values() for c in r["conditions"] if c["family"] == "kick"}
+    return [d for d in DIRECTIONS if d in ran]
 
 
 def plot_survival(results: dict[str, dict], out: Path) -> Path:
@@ -197,7 +194,7 @@ def plot_survival(results: dict[str, dict], out: Path) -> Path:
         if f.everyday:
             lo, hi = f.everyday
             ax.axvspan(max(lo, min(xs)), min(hi, max(xs)), color="0.9", zorder=0)
-        ax.set_title(f"{fam.replace('_', ' ')}" + (f" (mean over {_kick_directions(results)} directions)"
+        ax.set_title(f"{fam.replace('_', ' ')}" + (f" (mean over {len(_kick_directions(results))} directions)"
                                                    if fam == "kick" else ""))
         ax.set_xlabel(f.units)
         ax.set_ylabel("share of episodes upright")
@@ -216,8 +213,7 @@ def plot_kick_polar(results: dict[str, dict], out: Path) -> Path:
     plt = pyplot()
     fig = plt.figure(figsize=(5.5, 5.5))
     ax = fig.add_subplot(projection="polar")
-    measured = {d for r in results.values() for d in (r["margins"].get("kick_by_direction") or {})}
-    names = [d for d in DIRECTIONS if d in measured] or list(DIRECTIONS)  # --quick: four of the eight
+    names = _kick_directions(results) or list(DIRECTIONS)  # --quick: four of the eight
     angles = np.radians([DIRECTIONS[d] for d in names] + [DIRECTIONS[names[0]]])
     for k, (w, group) in enumerate(_by_weight(results).items()):
         radii = []
