@@ -17,7 +17,7 @@
 #   gait-async: gait with async_update, baseline, seed 0 (superseded; docs/history.md)
 #   gait-no-imitation, gait-no-end-effector, gait-no-support, gait-no-foot-slip, gait-no-rsi, gait-no-clock,
 #   gait-no-tripod, gait-leg-residual-0.3: the ablation of gait, baseline, seed 0, 3 validation episodes (the
-#        committed one, results/gait/ablation, ran on v7)
+#        committed one, results/gait/ablation until commit 5b1541b, ran on v7)
 #   gait_frontal: the main preset, baseline and w = 4e4, each policy chosen on 10 validation episodes, ties broken
 #        by the neighbouring checkpoints (results/gait_frontal; docs/gait_analysis.md, "Choosing the policy")
 #   gait_robust: a robust controller's first recipe (issue 30; pilot A of docs/robustness.md, "Training a robust

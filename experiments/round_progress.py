@@ -1,7 +1,9 @@
 """Write progress.csv files again with 7 significant digits (integers and text kept): committed runs' logs at
-half the size (results/README.md, "Size budget"). The trainer itself writes full precision.
+half the size (results/README.md, "Size budget"). The trainer itself writes full precision. ``--every N`` also
+keeps only every N-th iteration (and the first and the last): for the two 8000-iteration paper-budget logs, whose
+full rows stay in git history (docs/history.md, "Superseded result sets").
 
-    python experiments/round_progress.py FILE [FILE ...]
+    python experiments/round_progress.py FILE [FILE ...] [--every N]
     git ls-files 'results/*progress.csv' | xargs python experiments/round_progress.py
 """
 
@@ -21,11 +23,14 @@ def short(value: str) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("files", nargs="+")
-    for path in ap.parse_args().files:
+    ap.add_argument("--every", type=int, default=1, help="keep every N-th row (and the first and the last)")
+    args = ap.parse_args()
+    for path in args.files:
         with open(path) as f:
-            rows = list(csv.reader(f))
+            header, *rows = list(csv.reader(f))
+        kept = [r for i, r in enumerate(rows) if i % args.every == args.every - 1 or i in (0, len(rows) - 1)]
         with open(path, "w", newline="") as f:
-            csv.writer(f, lineterminator="\n").writerows([rows[0]] + [[short(v) for v in r] for r in rows[1:]])
+            csv.writer(f, lineterminator="\n").writerows([header] + [[short(v) for v in r] for r in kept])
 
 
 if __name__ == "__main__":
