@@ -3,6 +3,7 @@ chatter), on a recorded rollout, and on the committed study's policies."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -175,6 +176,31 @@ def test_chatter_is_one_event():
     assert G.drop_short_runs([1, 1, 1, 0, 1, 1, 1, 1], 2).tolist() == [True] * 8
     assert G.hysteresis([0, 45, 30, 20, 10, 30, 45], on, off).tolist() == [False, True, True, True, False,
                                                                              False, True]
+
+
+def test_unloading_a_planted_crutch_is_no_step():
+    """A planted crutch that unloads for 0.2 s while the other lands, its tip on the floor, and loads again: with
+    load alone deciding, a second touchdown per stride that breaks the four-point order; with the lift criterion
+    (``min_lift_cm``, ``min_travel_cm``), one touchdown per stride and the four-point gait. Lifted 2 cm or moved
+    15 cm instead, the dip is a step."""
+    tr = synthetic_gait()
+    rc = G.SUPPORT_POINTS["crutch_r"][0]
+    t = np.arange(1, tr.steps + 1) * DT
+    dip = (((t - TOUCHDOWN_AT["crutch_l"]) % PERIOD) < 0.2) & (t > 1.0)  # as the left crutch lands
+    assert not np.any(dip & (tr.contact_position[:, rc, 2] > 0))  # the right tip is on the floor then
+    tr.contact_load[dip, rc] = 0.0
+    load_only = G.analyse(tr, G.GaitCriteria(min_lift_cm=0.0))
+    assert load_only.metrics["crutch_r_touchdowns_per_stride"] == pytest.approx(2.0)
+    assert load_only.pattern == "none" and not load_only.crutch_gait
+    ga = G.analyse(tr)
+    assert ga.metrics["crutch_r_touchdowns_per_stride"] == pytest.approx(1.0)
+    assert ga.pattern == "four-point" and ga.crutch_gait
+    slid = tr.contact_position.copy()
+    slid[dip, rc, 0] += 0.15  # skimming 15 cm forward instead: a step, however low
+    assert G.analyse(dataclasses.replace(tr, contact_position=slid)).metrics[
+        "crutch_r_touchdowns_per_stride"] == pytest.approx(2.0)
+    tr.contact_position[dip, rc, 2] = 0.02  # lifted 2 cm during the dip: a real (if odd) step
+    assert G.analyse(tr).metrics["crutch_r_touchdowns_per_stride"] == pytest.approx(2.0)
 
 
 def test_swing_gaits_are_named_by_foot_placement():

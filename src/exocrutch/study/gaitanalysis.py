@@ -68,6 +68,11 @@ class GaitCriteria:
     touchdown_bw: float = 0.05  # a support touches down when its load rises above this share of body weight ...
     liftoff_bw: float = 0.02  # ... and lifts off when it falls below this one (hysteresis)
     min_phase_s: float = 0.05  # s: contact or flight shorter than this is merged into its neighbours
+    #: cm: a flight in which the support's lowest point never rises this high above the floor ...
+    min_lift_cm: float = 1.0
+    #: cm: ... and the support never moves this far across the floor is no lift-off: it stayed planted while it
+    #: unloaded, and the flight is merged into its contact (min_lift_cm 0: load alone decides)
+    min_travel_cm: float = 10.0
     #: s: the body drops onto its springs after the reset; a support's contact state at this time is taken as
     #: its state from the start (no touchdown or lift-off before it)
     settle_s: float = 0.2
@@ -171,11 +176,33 @@ def drop_short_runs(state, min_steps: int) -> np.ndarray:
         s[starts[k]:starts[k] + lengths[k]] = not values[k]
 
 
-def contact_phase(load, on: float, off: float, min_steps: int, settle_steps: int = 0) -> np.ndarray:
+def merge_planted_flights(phase, height, place, min_lift: float, min_travel: float) -> np.ndarray:
+    """``phase`` with every flight between two contacts in which the support neither rises ``min_lift`` [m]
+    (``height``, per step) nor moves ``min_travel`` [m] across the floor from where it was (``place``, per step x, y)
+    made contact: a support that unloads where it stands and loads again has taken no step. A support that skims
+    the floor to a new place has (its clearance is a criterion of its own)."""
+    p = np.array(phase, bool)
+    if min_lift <= 0 or height is None:
+        return p
+    h, xy = np.asarray(height, np.float64), np.asarray(place, np.float64)
+    for a, n, v in zip(*runs(p)):
+        if v or a == 0 or a + n == p.size or h[a:a + n].max() >= min_lift:
+            continue
+        if np.linalg.norm(xy[a:a + n + 1] - xy[a - 1], axis=-1).max() < min_travel:
+            p[a:a + n] = True
+    return p
+
+
+def contact_phase(load, on: float, off: float, min_steps: int, settle_steps: int = 0, track=None,
+                  min_lift: float = 0.0, min_travel: float = 0.0) -> np.ndarray:
     """Loaded (True) or not per step: :func:`hysteresis` between ``off`` and ``on``, then runs shorter than
-    ``min_steps`` merged away (:func:`drop_short_runs`); the first ``settle_steps`` take the state at that step
-    (the drop onto the springs after the reset is no touchdown)."""
+    ``min_steps`` merged away (:func:`drop_short_runs`), then, given ``track`` = (the support's lowest point's
+    height [m], its place x, y [m]) per step, flights in which it stayed where it stood merged into contact
+    (:func:`merge_planted_flights`); the first ``settle_steps`` take the state at that step (the drop onto the
+    springs after the reset is no touchdown)."""
     phase = drop_short_runs(hysteresis(load, on, off), min_steps)
+    if track is not None:
+        phase = merge_planted_flights(phase, *track, min_lift, min_travel)
     if 0 < settle_steps < phase.size:
         phase[:settle_steps] = phase[settle_steps]
     return phase
@@ -192,6 +219,16 @@ def transitions(phase) -> tuple[np.ndarray, np.ndarray]:
 def support_loads(tr) -> dict[str, np.ndarray]:
     """Each support's load [N] per step: the sum over its contact spheres."""
     return {s: tr.contact_load[:, list(SUPPORT_POINTS[s])].sum(1) for s in SUPPORTS}
+
+
+def support_phases(tr, c: GaitCriteria, loads: dict | None = None, settle: bool = True) -> dict[str, np.ndarray]:
+    """Each support's :func:`contact_phase` under the criteria ``c`` (``settle``: skip ``settle_s`` after the reset)."""
+    loads = loads or support_loads(tr)
+    min_steps = max(1, int(round(c.min_phase_s / tr.dt)))
+    settle_steps = int(round(c.settle_s / tr.dt)) if settle else 0
+    return {s: contact_phase(loads[s], c.touchdown_bw * tr.body_weight, c.liftoff_bw * tr.body_weight, min_steps,
+                             settle_steps, (sole_height(tr, s), support_place(tr, s)), 0.01 * c.min_lift_cm,
+                             0.01 * c.min_travel_cm) for s in SUPPORTS}
 
 
 def group_landings(touchdowns: dict[str, np.ndarray], window: int) -> list[dict[str, int]]:
@@ -212,6 +249,11 @@ def group_landings(touchdowns: dict[str, np.ndarray], window: int) -> list[dict[
 def foot_x(tr, foot: str) -> np.ndarray:
     """Forward position of a foot per step: the mean x of its contact spheres [m]."""
     return tr.contact_position[:, list(SUPPORT_POINTS[foot]), 0].mean(1)
+
+
+def support_place(tr, support: str) -> np.ndarray:
+    """Where the support is on the floor per step: the mean x, y of its contact spheres [m]."""
+    return tr.contact_position[:, list(SUPPORT_POINTS[support]), :2].mean(1)
 
 
 def sole_height(tr, support: str) -> np.ndarray:
@@ -419,10 +461,7 @@ def analyse(tr, criteria: GaitCriteria | None = None) -> GaitAnalysis:
         ga.metrics.update(command_metrics(tr, c))
         return ga
     loads = support_loads(tr)
-    min_steps = max(1, int(round(c.min_phase_s / tr.dt)))
-    settle = int(round(c.settle_s / tr.dt))
-    phases = {s: contact_phase(loads[s], c.touchdown_bw * tr.body_weight, c.liftoff_bw * tr.body_weight, min_steps,
-                               settle) for s in SUPPORTS}
+    phases = support_phases(tr, c, loads)
     events = {s: transitions(p) for s, p in phases.items()}
     touchdowns = {s: e[0] for s, e in events.items()}
     metrics = foot_metrics(tr, phases, touchdowns, c)

@@ -23,7 +23,7 @@ import numpy as np
 
 from exocrutch.envs.command import MODE_NAMES, STAND, WALK
 
-from .gaitanalysis import (FEET, SUPPORT_LABEL, SUPPORTS, GaitCriteria, contact_phase, foot_x, runs, support_loads,
+from .gaitanalysis import (FEET, SUPPORT_LABEL, SUPPORTS, GaitCriteria, foot_x, runs, support_phases,
                            transitions)
 
 
@@ -60,13 +60,6 @@ def segment(tr, a: int, b: int):
     x0 = float(tr.x_position[a - 1]) if a > 0 else tr.x0
     return dataclasses.replace(tr, **arrays, extra=extra, x0=x0, desired_velocity=asked,
                                terminated=bool(tr.terminated and b >= tr.steps))
-
-
-def _phases(tr, c: GaitCriteria) -> dict:
-    loads = support_loads(tr)
-    min_steps = max(1, int(round(c.min_phase_s / tr.dt)))
-    return {s: contact_phase(loads[s], c.touchdown_bw * tr.body_weight, c.liftoff_bw * tr.body_weight, min_steps)
-            for s in SUPPORTS}
 
 
 def initiation(tr, phases: dict, c: GaitCriteria) -> dict:
@@ -121,7 +114,7 @@ def termination(tr, phases: dict, s: StartStopCriteria) -> dict:
 
 def command_metrics(tr, c: GaitCriteria, s: StartStopCriteria | None = None) -> dict:
     """Initiation and termination figures of a commanded episode, and the share of its steps in each mode."""
-    phases = _phases(tr, c)
+    phases = support_phases(tr, c, settle=False)
     mode = np.asarray(tr.extra["command_mode"])
     out = {f"{name}_share": float(np.mean(mode == k)) for k, name in enumerate(MODE_NAMES)}
     out.update(initiation(tr, phases, c))
