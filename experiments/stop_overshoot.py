@@ -22,8 +22,8 @@ import numpy as np
 from exocrutch.envs.command import STAND, STOP
 from exocrutch.ppo import load_policy
 from exocrutch.study.evaluate import EVAL_SEED_BASE, command_options, make_eval_env, rollout
-from exocrutch.study.gaitanalysis import SUPPORTS, GaitCriteria, foot_x, support_loads
-from exocrutch.study.startstop import StartStopCriteria, _phases
+from exocrutch.study.gaitanalysis import SUPPORTS, GaitCriteria, foot_x, support_loads, support_phases
+from exocrutch.study.startstop import StartStopCriteria
 
 SCHEDULE = ((0.0, 0.25), (10.0, 0.0))
 
@@ -43,7 +43,8 @@ def report(run: Path, closing_step: bool = False) -> None:
     s, hold = StartStopCriteria(), max(1, int(round(StartStopCriteria().quiet_hold_s / tr.dt)))
     still = np.convolve(tr.x_velocity, np.ones(hold) / hold, mode="full")[hold - 1:tr.steps + hold - 1]
     apart = np.abs(foot_x(tr, "foot_r") - foot_x(tr, "foot_l"))
-    phases, loads, second = _phases(tr, GaitCriteria()), support_loads(tr), int(round(1.0 / tr.dt))
+    phases, loads = support_phases(tr, GaitCriteria(), settle=False), support_loads(tr)
+    second = int(round(1.0 / tr.dt))
     for a in range(k0, tr.steps - second + 1, second):
         w = slice(a, a + second)
         print(f"  {a * tr.dt:5.1f} s: feet {100 * apart[w].mean():5.1f} cm apart (quiet: <= {100 * s.quiet_feet_apart:g}), "
