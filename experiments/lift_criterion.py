@@ -22,7 +22,7 @@ import numpy as np
 
 from exocrutch.ppo import load_policy
 from exocrutch.study.evaluate import EPISODE_STEPS, command_options, eval_seeds, load_run_config, make_eval_env, rollout
-from exocrutch.study.gaitanalysis import SUPPORTS, GaitCriteria, analyse, runs, sole_height, support_place
+from exocrutch.study.gaitanalysis import SUPPORTS, GaitCriteria, analyse, flight_reach, runs, sole_height, support_place
 
 CRITERIA = {"load only": GaitCriteria(min_lift_cm=0.0), "with lift": GaitCriteria()}
 
@@ -40,9 +40,8 @@ def flight_lifts(tr, ga) -> dict[str, list[list[float]]]:
         phase = ga.phases[s]
         for a, n, v in zip(*runs(phase)):
             if not v and a > 0 and a + n < phase.size:
-                move = np.linalg.norm(xy[a:a + n + 1] - xy[a - 1], axis=-1).max()
                 out["feet" if s.startswith("foot") else "crutches"].append(
-                    [100.0 * float(h[a:a + n].max()), 100.0 * float(move)])
+                    [100.0 * x for x in flight_reach(h, xy, a, n)])
     return out
 
 

@@ -182,15 +182,21 @@ def merge_planted_flights(phase, height, place, min_lift: float, min_travel: flo
     made contact: a support that unloads where it stands and loads again has taken no step. A support that skims
     the floor to a new place has (its clearance is a criterion of its own)."""
     p = np.array(phase, bool)
-    if min_lift <= 0 or height is None:
+    if min_lift <= 0:
         return p
-    h, xy = np.asarray(height, np.float64), np.asarray(place, np.float64)
     for a, n, v in zip(*runs(p)):
-        if v or a == 0 or a + n == p.size or h[a:a + n].max() >= min_lift:
-            continue
-        if np.linalg.norm(xy[a:a + n + 1] - xy[a - 1], axis=-1).max() < min_travel:
-            p[a:a + n] = True
+        if not v and 0 < a and a + n < p.size:
+            lift, move = flight_reach(height, place, a, n)
+            if lift < min_lift and move < min_travel:
+                p[a:a + n] = True
     return p
+
+
+def flight_reach(height, place, a: int, n: int) -> tuple[float, float]:
+    """(highest point [m], farthest move across the floor from where it stood before [m]) of a support over its
+    flight of ``n`` steps from step ``a`` (``a`` > 0; ``place`` per step x, y)."""
+    h, xy = np.asarray(height, np.float64), np.asarray(place, np.float64)
+    return float(h[a:a + n].max()), float(np.linalg.norm(xy[a:a + n + 1] - xy[a - 1], axis=-1).max())
 
 
 def contact_phase(load, on: float, off: float, min_steps: int, settle_steps: int = 0, track=None,
