@@ -177,6 +177,27 @@ def test_margins_are_the_largest_magnitude_survived_and_the_survived_range():
     assert margin({0.7: 0.0, 0.8: 1.0, 0.9: 1.0, 1.1: 1.0, 1.2: 0.8, 1.3: 1.0}, mass) == (0.8, 1.1)
 
 
+def test_the_everyday_verdict_failures_count_each_criterion_of_the_upright_episodes_only():
+    from exocrutch.study.stress import summarise_policy
+    from exocrutch.study.stress_report import failures_section
+
+    def ep(family, magnitude, upright, failed):
+        return {"condition": f"{family}@{magnitude}", "family": family, "direction": None, "magnitude": magnitude,
+                "upright": upright, "time_to_fall": None if upright else 3.0, "speed": 0.25, "crutch_mean_bw": 20.0,
+                "crutch_peak_bw": 50.0, "crutch_gait": not failed, "gait_failed": failed}
+
+    records = [ep("latency", 20.0, True, "foot_slip speed"), ep("latency", 20.0, True, "foot_slip"),
+               ep("latency", 30.0, True, "cadence"),  # beyond the everyday range
+               ep("slope", 3.0, False, "no_fall pattern"),  # fell: counted as a fall, not as a criterion
+               ep("noise", 1.0, True, "")]
+    summary = summarise_policy(records)
+    assert summary["everyday_gait_failed"] == {"foot_slip": 2, "speed": 1}
+    assert list(summary["everyday_gait_failed"]) == ["foot_slip", "speed"]  # most frequent first
+    text = "\n".join(failures_section({"r": {"run": "w0-s0", **summary}}))
+    assert "| w0-s0 | foot_slip 2, speed 1 |" in text
+    assert failures_section({"r": {"run": "old", "margins": {}}}) == []  # a file from before: no section
+
+
 def _cli(args, capsys):
     from exocrutch.cli import main
 
@@ -219,6 +240,8 @@ def test_stress_command_writes_the_runs_file(capsys, tmp_path):
     assert res["margins"]["latency"] in (0.0, 20.0) and "latency" in out
     ep = res["episodes_detail"][0]
     assert ep["seed"] == 30_000 and (ep["upright"] or ep["time_to_fall"] > 0)
+    # each episode names the gait criteria it failed, none exactly when the verdict holds
+    assert all((e["gait_failed"] == "") == e["crutch_gait"] for e in res["episodes_detail"])
     # another family later: the run keeps the first one's episodes (same seeds), the nominal ones run again
     code, out, err = _cli([str(tmp_path), "--families", "noise", "--magnitudes", "noise=1", "--episodes", "1",
                            "--jobs", "1", "--no-pictures"], capsys)

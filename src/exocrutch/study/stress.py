@@ -20,6 +20,7 @@ import csv
 import json
 import math
 import time
+from collections import Counter
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -294,7 +295,8 @@ def episode_record(tr, condition: Condition, index: int) -> dict[str, Any]:
             "magnitude": condition.magnitude, "episode": index, "seed": tr.seed, "upright": not tr.terminated,
             "time_to_fall": tr.duration if tr.terminated else None, "speed": m["mean_velocity"],
             "crutch_mean_bw": m["crutch_force_mean_bw"], "crutch_peak_bw": m["crutch_force_peak_bw"],
-            "crutch_gait": bool(ga.crutch_gait), "pattern": ga.pattern}
+            "crutch_gait": bool(ga.crutch_gait), "pattern": ga.pattern, "gait_failed": " ".join(ga.failed),
+            "foot_slip_cm_per_step": ga.metrics.get("foot_slip_cm_per_step")}
 
 
 def run_episodes(run_dir: str, episodes: Sequence[Episode], seed: int = STRESS_SEED_BASE) -> list[dict]:
@@ -409,7 +411,15 @@ def summarise_policy(records: Sequence[dict]) -> dict[str, Any]:
                 if any(c["family"] == f for c in conds)}
     return {"conditions": conds, "margins": margins, "smallest": smallest, "everyday_episodes": len(day),
             "everyday_upright": _share(r["upright"] for r in day),
-            "everyday_crutch_gait": _share(r["crutch_gait"] for r in day)}
+            "everyday_crutch_gait": _share(r["crutch_gait"] for r in day),
+            "everyday_gait_failed": failed_criteria(r for r in day if r["upright"])}
+
+
+def failed_criteria(records: Iterable[dict]) -> dict[str, int]:
+    """How many of these episodes failed each gait criterion (:data:`~exocrutch.study.gaitanalysis.CRITERIA`),
+    most frequent first; episodes of a file written before the suite kept the criteria count for none."""
+    counts = Counter(k for r in records for k in (r.get("gait_failed") or "").split())
+    return dict(counts.most_common())
 
 
 def format_margin(name: str, value, smallest: float | None = None) -> str:
@@ -535,8 +545,8 @@ def save_result(path: Path, result: dict) -> None:
         return x
 
     episodes = result["episodes_detail"]
-    columns = list(episodes[0]) if episodes else []
-    table = {"columns": columns, "rows": [[e[c] for c in columns] for e in episodes]}
+    columns = list(dict.fromkeys(c for e in episodes for c in e))  # kept older episodes may lack a newer column
+    table = {"columns": columns, "rows": [[e.get(c) for c in columns] for e in episodes]}
     body = rounded(_jsonable({**result, "episodes_detail": table}))
     path.write_text(json.dumps(body, separators=(",", ":"), ensure_ascii=False))
 

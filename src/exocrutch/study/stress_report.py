@@ -102,6 +102,7 @@ def markdown(results: dict[str, dict], meta: dict) -> str:
             cells += [f"{100 * day:.0f} %" if day is not None else "n/a",
                       f"{100 * gait:.0f} %" if gait is not None else "n/a"]
             lines.append("| " + " | ".join(cells) + " |")
+    lines += failures_section(results)
     lines += ["", "## Episodes upright per condition (all seeds of each crutch weight)", "",
               "| condition | " + " | ".join(_label(w) for w in groups) + " |", "|---|" + "---|" * len(groups)]
     keys = list(dict.fromkeys(c["condition"] for res in results.values() for c in res["conditions"]))
@@ -121,6 +122,21 @@ def markdown(results: dict[str, dict], meta: dict) -> str:
         if n:
             lines.append(f"| {text} | {up}/{n} | {theirs} |")
     return "\n".join(lines) + "\n"
+
+
+def failures_section(results: dict[str, dict]) -> list[str]:
+    """Per policy, the gait criteria its upright everyday-range episodes failed (criterion names:
+    docs/gait_analysis.md); empty when no result kept them (files written before the suite did)."""
+    rows = [(r["run"], r["everyday_gait_failed"]) for r in sorted(results.values(), key=lambda r: r["run"])
+            if "everyday_gait_failed" in r]
+    if not rows:
+        return []
+    lines = ["", "## Why the gait verdict fails in the everyday range", "",
+             "Criteria failed in the upright everyday-range episodes (an episode can fail several):", "",
+             "| run | criteria failed (episodes) |", "|---|---|"]
+    for run, failed in rows:
+        lines.append(f"| {run} | " + (", ".join(f"{k} {n}" for k, n in failed.items()) or "none") + " |")
+    return lines
 
 
 def write_sweep(folder: Path, runs: Sequence[Path], results: dict[str, dict] | None = None, meta: dict | None = None,
