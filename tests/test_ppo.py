@@ -313,6 +313,9 @@ def test_resume_after_interrupt_equals_uninterrupted(ref_run, tmp_path):
     train(small_cfg(), run, resume=True)
     assert rows(run) == rows(ref_run)
     assert torch.equal(weights(run), weights(ref_run))
+    with (run / "progress.csv").open() as f:
+        times = [float(r["time_s"]) for r in csv.DictReader(f)]
+    assert times == sorted(times) and times[2] > times[1] > 0  # the training time goes on over the resume
 
 
 def stop_at(*iterations):

@@ -206,8 +206,12 @@ class RunLog:
             meta.setdefault("resumes", []).append({"time": now, "from_iteration": start_iteration})
         atomic_write(meta_path, json.dumps(meta, indent=2))
         self.csv = CsvLog(run_dir / "progress.csv")
+        #: the wall time of the kept iterations before a resume, so that ``time_s`` goes on from it
+        self.elapsed_s = 0.0
         if resumed:
             self.csv.truncate(start_iteration)
+            kept = self.csv.read()
+            self.elapsed_s = float(kept[-1].get("time_s") or 0.0) if kept else 0.0
         self.writer = None
         if cfg.tensorboard:
             from torch.utils.tensorboard import SummaryWriter
@@ -481,7 +485,7 @@ def _train(cfg: PPOConfig, run_dir: Path, envs: gym.vector.VectorEnv, ckpt: dict
     _restart(reset_envs, collector, since_reset, reset_at, set_world)  # a Ctrl-C's: the envs as they were, then the learner
     if since_reset:
         _restore(ckpt, spec, learner)  # after the replay: the global RNGs an env may draw from, too
-    t_start = time.perf_counter()
+    t_start = time.perf_counter() - log.elapsed_s  # time_s: the run's training time, over its resumes too
     iteration, saved, pending = start, start if ckpt is not None else None, None
     saved_state_moved_on = False  # async stop: the RNG and normalisers have seen one more rollout
     background = ThreadPoolExecutor(1, thread_name_prefix="ppo-update") if cfg.async_update else None
