@@ -67,7 +67,8 @@ def markdown(pairs: list[tuple[dict, dict]]) -> str:
         lines.append(f"- pair {i} (`{a['name']}` against `{b['name']}`), over its episodes: "
                      f"{reduction_text(b['costs'], a['costs'])}")
     base, agent = [b["cost"] for b, _ in pairs], [a["cost"] for _, a in pairs]
-    lines.append(f"- over the {len(pairs)} seeds: {reduction_text(base, agent)}")
+    if len(pairs) > 1:
+        lines.append(f"- over the {len(pairs)} seeds: {reduction_text(base, agent)}")
     held = [(b, a) for b, a in pairs if b["verdict"] == b["episodes"]]
     if 0 < len(held) < len(pairs):
         lines.append(f"- over the {len(held)} seeds whose baseline holds the verdict in every episode: "
