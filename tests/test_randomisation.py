@@ -164,3 +164,21 @@ def test_the_trainer_ramps_the_world_and_resumes_on_the_same_worlds(tmp_path):
 
     resumed = train_command("tuned", None, 0, None, tmp_path / "b", ["total_iterations=4"], False)
     np.testing.assert_array_equal(load_policy(straight).params.numpy(), load_policy(resumed).params.numpy())
+
+
+def test_action_rate_pays_for_the_change_of_the_action_the_motors_receive():
+    """legged_gym's action-rate penalty: −Σ(a_t − a_t−1)², against a zero action after a reset; off (0) in every
+    preset, so no committed result changes."""
+    assert all(EnvConfig.from_preset(p).scales["action_rate"] == 0.0 for p in PRESETS)
+    env = ExoCrutchEnv(preset="tuned", w_action_rate=2.0)
+    env.reset(seed=0)
+    a = np.full(env.action_space.shape, 0.3)
+    rewards = []
+    for action in (a, a, -a, 3 * a):  # 3a is clipped to 0.9 before it reaches the motors
+        _, r, _, _, info = env.step(action)
+        rewards.append(info["reward_action_rate"])
+    n = a.size
+    assert rewards == pytest.approx([-2.0 * n * 0.09, 0.0, -2.0 * n * 0.36, -2.0 * n * 1.44])
+    env.reset(seed=1)
+    _, _, _, _, info = env.step(a)
+    assert info["reward_action_rate"] == pytest.approx(-2.0 * n * 0.09)  # the last episode's action forgotten

@@ -19,14 +19,18 @@ PAPER_TERMS = ("walk", "walk_straight", "dont_fall", "action", "orientation", "f
                "crutch_reaction_force", "hip_angle", "ensure_crutch_contact")
 #: Terms beyond the paper, for the reference gait (``reference="four_point"``); weight 0 unless a preset sets it
 GAIT_TERMS = ("imitation", "end_effector", "support", "foot_slip", "swing_clearance", "foot_support", "stand_feet")
-TERMS = PAPER_TERMS + GAIT_TERMS
+#: Terms beyond the paper for a varied world (issue 30, docs/robustness.md "An action-rate penalty"); weight 0
+#: unless a preset or an override sets it
+ROBUST_TERMS = ("action_rate",)
+TERMS = PAPER_TERMS + GAIT_TERMS + ROBUST_TERMS
 
 #: The paper's weights (§II-E): eq. 6 w_walk = 1, eq. 7 1, eq. 8 the alive bonus 5, the action cost 0.1, eq. 9
 #: 8, eq. 10 10, eq. 15 4·10⁴ (Table IV agent 1; 0 = the baseline), eq. 16 and eq. 17 the penalties 2.
 PAPER_SCALES = {"walk": 1.0, "walk_straight": 1.0, "dont_fall": 5.0, "action": 0.1, "orientation": 8.0,
                 "flat_contact": 10.0, "crutch_reaction_force": 4.0e4, "hip_angle": 2.0,
                 "ensure_crutch_contact": 2.0, "imitation": 0.0, "end_effector": 0.0, "support": 0.0,
-                "foot_slip": 0.0, "swing_clearance": 0.0, "foot_support": 0.0, "stand_feet": 0.0}
+                "foot_slip": 0.0, "swing_clearance": 0.0, "foot_support": 0.0, "stand_feet": 0.0,
+                "action_rate": 0.0}
 
 
 def _is_number(v) -> bool:

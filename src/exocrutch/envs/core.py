@@ -219,6 +219,8 @@ class Sim:
         self._sens = np.zeros((self.n, cfg.frame_skip, m.nsensordata))
         self._warm = np.zeros((self.n, m.nv))  # rollout's input warm-start: always zero (cold solver start)
         self.torque = np.zeros((self.n, self.n_act))
+        self.last_action = np.zeros((self.n, self.n_act))  # the clipped action of the last step (0 after a reset)
+        self.action_change = np.zeros(self.n)  # Σ (a_t − a_t−1)² of the last step (the action-rate term)
         self.com = np.zeros((self.n, 3))
         self.com_before = np.zeros((self.n, 3))
         self._observed_ids = np.array([m.body(b).id for b in OBSERVED_BODIES])
@@ -331,6 +333,7 @@ class Sim:
             s[self.v0 + self.idx.joint_qvel] += rng.uniform(-c, c, len(self.idx.joint_qvel))
         self.state[i] = s
         self.torque[i] = 0.0
+        self.last_action[i], self.action_change[i] = 0.0, 0.0
         self._compute_derived(np.array([i]))
         self.com_before[i] = self.com[i]  # zero CoM velocity until the first step
         self.foot_sphere_xy_before[i] = self.foot_sphere_xy[i]
@@ -365,6 +368,8 @@ class Sim:
         """Advance all copies by one control step with normalised actions (N, n_act) ∈ [−1, 1]. Returns a bool
         array flagging copies whose physics went unstable (MuJoCo reset them or produced non-finite values)."""
         a = np.clip(action, -1.0, 1.0)
+        self.action_change = np.sum((a - self.last_action) ** 2, axis=1)
+        self.last_action = a.copy()
         if self.pd:
             ctrl = self.pd_targets(a)
         else:
@@ -511,6 +516,7 @@ class Sim:
             "crutch_force_l": np.maximum(crutch_force[:, 1], 0.0),
             "foot_force_r": np.maximum(forces[:, 0:4], 0.0).sum(1),
             "foot_force_l": np.maximum(forces[:, 4:8], 0.0).sum(1),
+            "action_change": self.action_change.copy(),
         }
         quantities["system_mass"] = self.body_weights / float(np.linalg.norm(self.model.opt.gravity))
         quantities["crutch_load_bw"] = (100.0 * (quantities["crutch_force_r"] + quantities["crutch_force_l"])

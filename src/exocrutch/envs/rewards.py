@@ -118,6 +118,13 @@ def r_stand_feet(stand_feet_apart):
     return -np.abs(stand_feet_apart)
 
 
+def r_action_rate(action_change):
+    """Beyond the paper (legged_gym's action-rate penalty): ``−Σ_i (a_i,t − a_i,t−1)²`` of the normalised action the
+    motors receive, 0 at an episode's first step being against a zero action. Noisy sensing reaches the motors as
+    step-to-step jitter of the action (20–30× the nominal under the suite's noise), which slides loaded feet."""
+    return -action_change
+
+
 def unweighted_terms(quantities: dict, action, cfg) -> dict:
     """Each term of eq. 18 without its weight, from the ``quantities`` (see ``core.Sim.quantities``) and the
     normalised action; ``cfg`` is an ``EnvConfig`` (targets and thresholds)."""
@@ -145,6 +152,7 @@ def unweighted_terms(quantities: dict, action, cfg) -> dict:
         "foot_support": r_foot_support(quantities["foot_support_match"]),
         # 0 without a command (Sim.quantities always has it; hand-made quantities may not)
         "stand_feet": r_stand_feet(quantities.get("stand_feet_apart", np.zeros_like(quantities["x_velocity"]))),
+        "action_rate": r_action_rate(quantities.get("action_change", np.zeros_like(quantities["x_velocity"]))),
     }
 
 
