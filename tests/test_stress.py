@@ -184,7 +184,8 @@ def test_the_everyday_verdict_failures_count_each_criterion_of_the_upright_episo
     def ep(family, magnitude, upright, failed):
         return {"condition": f"{family}@{magnitude}", "family": family, "direction": None, "magnitude": magnitude,
                 "upright": upright, "time_to_fall": None if upright else 3.0, "speed": 0.25, "crutch_mean_bw": 20.0,
-                "crutch_peak_bw": 50.0, "crutch_gait": not failed, "gait_failed": failed}
+                "crutch_peak_bw": 50.0, "crutch_gait": not failed, "gait_failed": failed,
+                "foot_slip_cm_per_step": 1.5 if "foot_slip" in failed else 0.5}
 
     records = [ep("latency", 20.0, True, "foot_slip speed"), ep("latency", 20.0, True, "foot_slip"),
                ep("latency", 30.0, True, "cadence"),  # beyond the everyday range
@@ -193,6 +194,8 @@ def test_the_everyday_verdict_failures_count_each_criterion_of_the_upright_episo
     summary = summarise_policy(records)
     assert summary["everyday_gait_failed"] == {"foot_slip": 2, "speed": 1}
     assert list(summary["everyday_gait_failed"]) == ["foot_slip", "speed"]  # most frequent first
+    slip = {c["condition"]: c["foot_slip_cm_per_step"] for c in summary["conditions"]}
+    assert slip["latency@20.0"] == 1.5 and slip["noise@1.0"] == 0.5 and slip["slope@3.0"] is None  # upright only
     text = "\n".join(failures_section({"r": {"run": "w0-s0", **summary}}))
     assert "| w0-s0 | foot_slip 2, speed 1 |" in text
     assert failures_section({"r": {"run": "old", "margins": {}}}) == []  # a file from before: no section

@@ -7,7 +7,8 @@ directions); each condition runs ``episodes`` episodes from the reset seeds ``ST
 for every condition (common random numbers: a condition differs from the nominal only by its perturbation).
 
 Per policy and condition: episodes upright, time to fall, speed, mean and peak crutch load (% of the copy's own
-body weight) and the gait verdict (:func:`exocrutch.study.gaitanalysis.analyse` on each episode). Per policy: each
+body weight), the gait verdict (:func:`exocrutch.study.gaitanalysis.analyse` on each episode) and the feet's slip
+per step (over the upright episodes). Per policy: each
 family's margin (the largest magnitude survived in ≥ ``SURVIVED`` of episodes, all smaller ones too; a range for
 the two-sided families) and the share upright over the everyday range (:data:`EVERYDAY`). Files:
 ``RUN/stress.json``; for a sweep ``stress.csv``, ``stress.md`` and the pictures (:mod:`exocrutch.study.stress_plots`).
@@ -342,7 +343,8 @@ def _mean(values) -> float | None:
 
 
 def summarise_condition(records: Sequence[dict]) -> dict[str, Any]:
-    """One condition's episodes of one policy: counts, shares, means (time to fall over the falls)."""
+    """One condition's episodes of one policy: counts, shares, means (time to fall over the falls, the feet's slip
+    over the upright episodes: a fall's last steps are not walking)."""
     r0 = records[0]
     upright = sum(r["upright"] for r in records)
     return {"condition": r0["condition"], "family": r0["family"], "direction": r0["direction"],
@@ -353,7 +355,8 @@ def summarise_condition(records: Sequence[dict]) -> dict[str, Any]:
             "crutch_mean_bw": _mean(r["crutch_mean_bw"] for r in records),
             "crutch_peak_bw": max((r["crutch_peak_bw"] for r in records if r["crutch_peak_bw"] is not None),
                                   default=None),
-            "crutch_gait_share": sum(r["crutch_gait"] for r in records) / len(records)}
+            "crutch_gait_share": sum(r["crutch_gait"] for r in records) / len(records),
+            "foot_slip_cm_per_step": _mean(r.get("foot_slip_cm_per_step") for r in records if r["upright"])}
 
 
 def margin(shares: dict[float, float], family: Family) -> float | tuple[float, float]:

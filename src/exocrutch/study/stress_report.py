@@ -14,7 +14,8 @@ import numpy as np
 from .stress import DIRECTIONS, FAMILIES, Condition, format_margin, load_result, run_batch
 
 CSV_COLUMNS = ("run", "weight", "condition", "family", "direction", "magnitude", "units", "episodes", "upright",
-               "upright_share", "time_to_fall", "speed", "crutch_mean_bw", "crutch_peak_bw", "crutch_gait_share")
+               "upright_share", "time_to_fall", "speed", "crutch_mean_bw", "crutch_peak_bw", "crutch_gait_share",
+               "foot_slip_cm_per_step")
 #: the conditions of the issue's independent check (10 s episodes, its own rollout code), per preset: (condition,
 #: in words, the check's episodes upright)
 CHECK = {"gait_frontal": (("nominal@0", "nominal", "20/20"), ("kick/forward@0.3", "kick +0.3 m/s forward", "19/20"),
