@@ -369,7 +369,7 @@ class Sim:
         array flagging copies whose physics went unstable (MuJoCo reset them or produced non-finite values)."""
         a = np.clip(action, -1.0, 1.0)
         self.action_change = np.sum((a - self.last_action) ** 2, axis=1)
-        self.last_action = a.copy()
+        self.last_action = a  # np.clip made a new array
         if self.pd:
             ctrl = self.pd_targets(a)
         else:
