@@ -293,6 +293,30 @@ def test_gait_population_draws_a_training_user_per_episode_with_its_own_body_and
     assert obs.shape[1] == sum(size for _, size, _ in observation_layout(sim.n_act, True, sim.joints)) + 2
 
 
+def test_randomised_world_edits_each_drawn_users_own_body_not_the_subjects():
+    """A population in a varied world (issue 30: people drawn from the population): the person's mass and the
+    motors are scaled on the drawn user's model, and the controller observes through that user's model."""
+    from exocrutch.envs.vector import ExoCrutchVectorEnv
+    from exocrutch.population import population
+
+    env = ExoCrutchVectorEnv(4, preset="gait_population", population_size=3, population_held_out=1,
+                             rand_person_mass=(1.2, 1.2), rand_motor_strength=(0.9, 0.9))
+    sim = env.sim
+    train = population("clinic", 3, 0, 1).train
+    env.reset(seed=3)
+    device = M.total_mass(M.build_model()) - 62.2  # exoskeleton and crutches: every user wears the same device
+    assert set(sim.user_index) == {0, 1}
+    for i, k in enumerate(sim.user_index):
+        base = sim.body_model(i)
+        assert M.total_mass(base) == pytest.approx(train[k].mass + device, rel=1e-3)  # the user's own body
+        assert M.total_mass(sim.model_of(i)) == pytest.approx(1.2 * train[k].mass + device, rel=1e-3)
+        assert np.allclose(sim.model_of(i).actuator_gear[:, 0], 0.9 * base.actuator_gear[:, 0])
+        assert sim._observed_models[i] is base  # the device knows its user's typed-in body, not the draw
+    env.reset(seed=3)  # the same seed, the same users in the same worlds
+    assert [M.total_mass(sim.model_of(i)) for i in range(4)] == pytest.approx(
+        [1.2 * train[k].mass + device for k in sim.user_index], rel=1e-3)
+
+
 def test_crutch_penalty_per_body_weight_charges_a_heavy_user_for_the_share_not_the_force():
     from exocrutch.envs import EnvConfig, EnvConfigError
     from exocrutch.envs.rewards import unweighted_terms

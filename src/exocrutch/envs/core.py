@@ -259,13 +259,15 @@ class Sim:
         self.user_index = np.zeros(self.n, dtype=int)
         self.users = [None]  # exocrutch.population.User, or None: the configured body
         self._bodies = [(self.model, self.ref, self._key_state, getattr(self, "_target0", None))]
+        #: per body, the EnvConfig that builds it (the training randomiser scales the person of each user's model)
+        self.body_configs = [cfg]
         if cfg.population is not None:
             from exocrutch.population import population
 
             self.users = population(cfg.population, cfg.population_size, cfg.population_seed,
                                     cfg.population_held_out).train
-            self._bodies = [self._body(dataclasses.replace(cfg, population=None, **u.env_kwargs()))
-                            for u in self.users]
+            self.body_configs = [dataclasses.replace(cfg, population=None, **u.env_kwargs()) for u in self.users]
+            self._bodies = [self._body(c) for c in self.body_configs]
         height, mass = (cfg.user_height, cfg.user_mass) if cfg.user_height is not None else (
             _subject_size(cfg) if cfg.observe_user else (0.0, 0.0))
         self._user_obs = np.tile([height, mass / 100.0], (self.n, 1))
@@ -292,6 +294,11 @@ class Sim:
         self.set_copy_model(i, self._bodies[k][0])
         if self.users[k] is not None:
             self._user_obs[i] = [self.users[k].height, self.users[k].mass / 100.0]
+
+    def body_model(self, i: int) -> mujoco.MjModel:
+        """Copy ``i``'s unperturbed model: its user's (a population) or the configured body's; a perturbation
+        edits a copy of it (``perturb.perturbed_model``)."""
+        return self._bodies[self.user_index[i]][0]
 
     def _ref_of(self, i: int):
         return self._bodies[self.user_index[i]][1]

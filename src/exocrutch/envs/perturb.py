@@ -115,7 +115,7 @@ def _body_tensor(m: mujoco.MjModel, b: int) -> np.ndarray:
     return rot @ np.diag(m.body_inertia[b]) @ rot.T
 
 
-@functools.lru_cache(maxsize=8)
+@functools.lru_cache(maxsize=32)  # a population's 20 users and the subject, each compiled once
 def _device_parts(mcfg) -> dict[str, tuple[float, np.ndarray, np.ndarray]]:
     """The exoskeleton's and crutches' rigid parts that the compiler fuses into the human's moving bodies: per
     moving body name, (mass, first moment, second moment about the body origin), in the body frame. Read from
@@ -142,8 +142,9 @@ def _device_parts(mcfg) -> dict[str, tuple[float, np.ndarray, np.ndarray]]:
     return {k: (sum(p[0] for p in v), sum(p[1] for p in v), sum(p[2] for p in v)) for k, v in parts.items()}
 
 
-def device_parts(sim: Sim) -> dict[str, tuple[float, np.ndarray, np.ndarray]]:
-    mcfg = model_config(sim.cfg)
+def device_parts(sim: Sim, body: int = 0) -> dict[str, tuple[float, np.ndarray, np.ndarray]]:
+    """:func:`_device_parts` of ``sim``'s body ``body`` (a population's user: its exoskeleton follows its legs)."""
+    mcfg = model_config(sim.body_configs[body])
     if mcfg is None:
         raise PerturbationError("person_mass needs a model built from a URDF (xml_file models do not say which "
                                 "mass is the exoskeleton's)")
@@ -190,11 +191,12 @@ def set_friction(m: mujoco.MjModel, friction: float) -> None:
     m.geom_friction[[floor, *spheres], 0] = friction
 
 
-def perturbed_model(sim: Sim, p: Perturbation) -> mujoco.MjModel:
-    """A copy of ``sim.model`` with ``p``'s model edits, its constants recomputed (``mj_setConst``)."""
-    m = copy_model(sim.model)
+def perturbed_model(sim: Sim, p: Perturbation, i: int = 0) -> mujoco.MjModel:
+    """A copy of copy ``i``'s unperturbed model (``sim.body_model(i)``: its user's, in a population) with ``p``'s
+    model edits, its constants recomputed (``mj_setConst``)."""
+    m = copy_model(sim.body_model(i))
     if p.person_mass != 1.0:
-        scale_person(m, device_parts(sim), p.person_mass)
+        scale_person(m, device_parts(sim, int(sim.user_index[i])), p.person_mass)
     if p.body_mass != 1.0:
         m.body_mass[:] *= p.body_mass
         m.body_inertia[:] *= p.body_mass
@@ -248,10 +250,12 @@ class Perturber:
         self._rngs[i] = rng
         half = -0.5 * np.radians(p.slope_deg)
         self._tilt[i] = np.cos(half), np.sin(half)  # the IMU's turn on a slope (:meth:`_level`)
-        # the controller observes through the nominal model: it is not told the person's mass, the floor or the
-        # motors (only the CoM inertia and velocity depend on the model, and of the edits only the masses change it)
-        self.sim.set_copy_model(i, perturbed_model(self.sim, p) if p.edits_model else self.sim.model,
-                                observed=self.sim.model)
+        # the controller observes through the body's unperturbed model (its user's, in a population): it is not
+        # told the person's mass, the floor or the motors (only the CoM inertia and velocity depend on the model,
+        # and of the edits only the masses change it)
+        base = self.sim.body_model(i)
+        self.sim.set_copy_model(i, perturbed_model(self.sim, p, i) if p.edits_model else base,
+                                observed=base)
         need = max(q.latency_steps for q in self.perturbations) + 1
         if need > self._history.shape[1]:
             self._history = np.concatenate(
