@@ -293,6 +293,29 @@ def test_gait_population_draws_a_training_user_per_episode_with_its_own_body_and
     assert obs.shape[1] == sum(size for _, size, _ in observation_layout(sim.n_act, True, sim.joints)) + 2
 
 
+def test_heavy_users_are_drawn_more_often_with_a_mass_power_and_the_draw_follows_the_seed():
+    from exocrutch.envs.vector import ExoCrutchVectorEnv
+
+    def shares(power, seed=0):
+        env = ExoCrutchVectorEnv(40, preset="gait_population", population_size=3, population_held_out=1,
+                                 population_mass_power=power)
+        counts = np.zeros(len(env.sim.users))
+        for k in range(10):
+            env.reset(seed=seed + 100 * k)
+            counts += np.bincount(env.sim.user_index, minlength=len(counts))
+        return np.array([u.mass for u in env.sim.users]), counts / counts.sum()
+
+    mass, uniform = shares(0.0)
+    _, heavy = shares(8.0)
+    expected = mass**8 / (mass**8).sum()
+    heaviest = int(np.argmax(mass))
+    assert mass.max() / mass.min() > 1.1  # two users of different weight
+    assert uniform[heaviest] == pytest.approx(0.5, abs=0.1)
+    assert heavy[heaviest] == pytest.approx(expected[heaviest], abs=0.1)
+    assert heavy[heaviest] > uniform[heaviest] + 0.1
+    assert np.array_equal(shares(8.0, seed=7)[1], shares(8.0, seed=7)[1])  # the same seed, the same users
+
+
 def test_randomised_world_edits_each_drawn_users_own_body_not_the_subjects():
     """A population in a varied world (issue 30: people drawn from the population): the person's mass and the
     motors are scaled on the drawn user's model, and the controller observes through that user's model."""
@@ -340,7 +363,8 @@ def test_crutch_penalty_per_body_weight_charges_a_heavy_user_for_the_share_not_t
 
 @pytest.mark.parametrize("kw,word", [(dict(population="gym"), "unknown population"),
                                      (dict(population="clinic", population_held_out=20), "held_out=20"),
-                                     (dict(population="clinic", user_height=1.7, user_mass=70.0), "not with a population")])
+                                     (dict(population="clinic", user_height=1.7, user_mass=70.0), "not with a population"),
+                                     (dict(population="clinic", population_mass_power=-1.0), "population_mass_power=-1.0")])
 def test_env_refuses_a_bad_population(kw, word):
     from exocrutch.envs import EnvConfig, EnvConfigError
 

@@ -174,6 +174,10 @@ class EnvConfig:
     population_size: int = 20
     population_seed: int = 0
     population_held_out: int = 5
+    #: a training user is drawn with probability ∝ mass ** this (0: uniformly, every preset): the heaviest users,
+    #: few in a clinic and the ones whose knees saturate, drawn more often (docs/users.md, "People in the varied world, then
+    #: the heaviest users drawn more often")
+    population_mass_power: float = 0.0
     #: the observation ends with the user's stature [m] and body mass [kg / 100], as a clinician types them in
     observe_user: bool = False
     # --- training in a varied world (docs/robustness.md, "Training randomisation"): each range is drawn uniformly
@@ -370,6 +374,7 @@ class EnvConfig:
                                  f"({self.population!r}; set population=None)")
 
     def _check_population(self) -> None:
+        _check_nonnegative("population_mass_power", self.population_mass_power)
         if self.population is None:
             return
         from exocrutch.population import PopulationError, population

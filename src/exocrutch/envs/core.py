@@ -295,6 +295,14 @@ class Sim:
         if self.users[k] is not None:
             self._user_obs[i] = [self.users[k].height, self.users[k].mass / 100.0]
 
+    def _draw_user(self, rng: np.random.Generator) -> int:
+        """A training user's index: uniformly, or with probability ∝ mass ** ``population_mass_power``."""
+        power = self.cfg.population_mass_power
+        if power == 0:
+            return int(rng.integers(len(self._bodies)))  # as before the option: the same users from the same seed
+        weights = np.array([u.mass for u in self.users]) ** power
+        return int(rng.choice(len(weights), p=weights / weights.sum()))
+
     def body_model(self, i: int) -> mujoco.MjModel:
         """Copy ``i``'s unperturbed model: its user's (a population) or the configured body's; a perturbation
         edits a copy of it (``perturb.perturbed_model``)."""
@@ -328,7 +336,7 @@ class Sim:
         """Standing keyframe (or the reference gait's state) with uniform noise on the joint angles and
         velocities, drawn from ``rng``."""
         if len(self._bodies) > 1:  # a population: this episode's user, from the copy's own generator
-            self.set_user(i, int(rng.integers(len(self._bodies))))
+            self.set_user(i, self._draw_user(rng))
         s = self._bodies[self.user_index[i]][2].copy()
         c = self.cfg.reset_noise_scale
         if self.commander is not None:
