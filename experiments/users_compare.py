@@ -25,8 +25,8 @@ def cell(row: dict) -> str:
 
 def runs_of(docs: list[dict], agent: bool) -> list[str]:
     """The run names of one weight (baseline or agent 1) in the order of the DIRs, then by name."""
-    return [name for d in docs for name in sorted(r["run"] for r in d["summary"]["runs"]) if
-            (next(r for r in d["summary"]["runs"] if r["run"] == name)["trained_w"] > 0) == agent]
+    return [r["run"] for d in docs for r in sorted(d["summary"]["runs"], key=lambda r: r["run"])
+            if (r["trained_w"] > 0) == agent]
 
 
 def reduction(red: dict) -> str:
