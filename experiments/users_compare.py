@@ -45,7 +45,9 @@ def compare(sets: dict[str, list[dict]]) -> str:
             rows = {r["run"]: r for d in ds for r in d["rows"] if r["user"] == user}
             cells += [" / ".join(cell(rows[name]) for name in runs_of(ds, agent)) for agent in (False, True)]
         lines.append("| " + " | ".join(cells) + " |")
-    lines += ["", "| set | baseline runs: users passed, falls of 25 | agent 1 runs: users passed, falls | "
+    episodes = {r["episodes"] for d in every for r in d["summary"]["runs"]}
+    falls = f"falls of {episodes.pop()}" if len(episodes) == 1 else "falls"
+    lines += ["", f"| set | baseline runs: users passed, {falls} | agent 1 runs: users passed, falls | "
               "agent 1's crutch cost below the baseline's over the users (95 % CI), per `users.json`, then all |",
               "|---|---|---|---|"]
     for label, ds in sets.items():
