@@ -1,0 +1,67 @@
+env_id: ExoCrutch-v0
+env_kwargs:
+  preset: gait_command
+  num_threads: 1
+  physics_timestep: 0.001
+  frame_skip: 10
+  command_speeds:
+  - 0.1
+  - 0.5
+  command_reference_speeds:
+  - 0.1
+  - 0.15
+  - 0.25
+  - 0.35
+  - 0.45
+  - 0.5
+  command_stop_share: 0.6
+  command_stand_share: 0.5
+  command_closing_step: true
+  w_stand_feet: 20.0
+  w_end_effector: 10.0
+  w_crutch_reaction_force: 40000.0
+num_envs: 16
+vec_env_fn: exocrutch.envs.vector:from_ppo_config
+seed: 0
+total_iterations: 150
+num_steps: 128
+clip_coef: 0.2
+update_epochs: 10
+minibatch_size: 256
+ent_coef: 0.001
+ent_coef_decay: 0.99
+gae_lambda: 0.95
+gamma: 0.99
+learning_rate: 0.0001
+anneal_lr: true
+adam_eps: 1.0e-05
+vf_coef: 0.5
+clip_vloss: false
+vf_clip_coef: 0.2
+max_grad_norm: 0.5
+norm_adv: true
+norm_obs: true
+clip_obs: 10.0
+norm_reward: true
+clip_reward: 10.0
+hidden_sizes:
+- 200
+input_activation: tanh
+min_std: 0.001
+init_std: 0.5
+update_impl: fused
+torch_threads: 1
+update_threads: 1
+async_update: false
+checkpoint_every: 50
+keep_checkpoints: 100
+validation_episodes: 10
+selection_rule: steadiest
+select_after_training: true
+init_policy: runs/ft/wide-w40000-s0/policy.pt
+randomisation_ramp: 0
+tensorboard: true
+progress_bar: false
+log_episode_means:
+- crutch_load_bw
+- x_velocity
